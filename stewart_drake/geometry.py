@@ -1,0 +1,153 @@
+"""The platform's geometry and mass properties: the one source of truth (paper Table 1).
+
+Everything else (the SDFormat model, the kinematics, the nominal model of the controller and
+the tests) reads these values from here; nothing carries a second copy.
+
+Layout (SPEC section 2): base points in pairs at +/- ``base_pair_half_angle`` around 0, 120 and
+240 deg; top points in pairs at +/- ``top_pair_half_angle`` around 60, 180 and 300 deg; each
+base point is joined to the nearest point of the neighbouring top pair. Leg ``i`` joins
+``base_points[i]`` (frame L) to ``top_points[i]`` (frame U).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import require
+
+
+@dataclass(frozen=True)
+class CylinderParameters:
+    """One electric cylinder (leg): housing on a universal joint, rod on a prismatic joint.
+
+    The paper does not model the legs; these values are the plant's, and deliberately
+    unknown to the controller's nominal model (SPEC section 2). The ball-screw figures are
+    those of a Parker ETS32-class cylinder with a 10 mm lead: ``gear_ratio`` = 2 pi / lead
+    (rad/m) and the motor-plus-screw ``rotor_inertia`` (kg m^2) reflect to
+    ``rotor_inertia * gear_ratio**2`` (kg) of apparent rod mass.
+    """
+
+    housing_mass: float = 2.0  # kg, motor + housing, centre of mass 0.12 m above the U-joint
+    housing_com: float = 0.12  # m along the leg from the universal joint
+    housing_length: float = 0.30  # m, visual and inertia
+    housing_radius: float = 0.035  # m
+    rod_mass: float = 0.8  # kg, rod + tip
+    rod_length: float = 0.30  # m, the rod's centre of mass is half a length below the tip
+    rod_radius: float = 0.012  # m
+    rotor_inertia: float = 1.0e-5  # kg m^2, motor rotor + ball screw
+    gear_ratio: float = 2.0 * math.pi / 0.010  # rad/m, 10 mm lead
+    effort_limit: float = 2670.0  # N: +/-10 V D/A times 267 N/V (Table 1, Sec. 4.2)
+    amplifier_gain: float = 267.0  # N/V
+
+    def __post_init__(self):
+        for name in ("housing_mass", "housing_length", "housing_radius", "rod_mass",
+                     "rod_length", "rod_radius", "gear_ratio", "effort_limit",
+                     "amplifier_gain"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, f"cylinder.{name}", value, "> 0")
+        require(math.isfinite(self.rotor_inertia) and self.rotor_inertia >= 0,
+                "cylinder.rotor_inertia", self.rotor_inertia, ">= 0")
+        require(0 <= self.housing_com <= self.housing_length, "cylinder.housing_com",
+                self.housing_com, f"[0, housing_length = {self.housing_length}]")
+
+    @property
+    def reflected_mass(self) -> float:
+        """Apparent axial mass of the rotor, ``rotor_inertia * gear_ratio**2`` (kg)."""
+        return self.rotor_inertia * self.gear_ratio**2
+
+
+@dataclass(frozen=True)
+class PlatformGeometry:
+    """Paper Table 1 plus the symmetric 6-6 layout of SPEC section 2. SI units throughout.
+
+    ``PlatformGeometry()`` is the paper's platform.
+    """
+
+    base_radius: float = 0.24  # R_L, m
+    top_radius: float = 0.16  # R_U, m
+    base_pair_half_angle_deg: float = 10.0
+    top_pair_half_angle_deg: float = 10.0
+    stroke: tuple[float, float] = (0.365, 0.51)  # l_min, l_max, m
+    home_length: float = 0.435  # nominal leg length, m
+    plate_mass: float = 24.0  # kg
+    plate_inertia_diagonal: tuple[float, float, float] = (0.4315, 0.4316, 0.6111)  # kg m^2
+    plate_radius: float = 0.20  # m, visual only
+    plate_thickness: float = 0.02  # m, visual only
+    cylinder: CylinderParameters = field(default_factory=CylinderParameters)
+
+    def __post_init__(self):
+        for name in ("base_radius", "top_radius", "plate_mass", "home_length"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, f"geometry.{name}", value, "> 0")
+        for name in ("base_pair_half_angle_deg", "top_pair_half_angle_deg"):
+            value = getattr(self, name)
+            require(0 < value < 60, f"geometry.{name}", value, "(0, 60) deg")
+        lo, hi = self.stroke
+        require(len(self.stroke) == 2 and 0 < lo < hi, "geometry.stroke", self.stroke,
+                "(l_min, l_max) with 0 < l_min < l_max")
+        require(lo < self.home_length < hi, "geometry.home_length", self.home_length,
+                f"inside the stroke ({lo}, {hi})")
+        ixx, iyy, izz = self.plate_inertia_diagonal
+        require(min(ixx, iyy, izz) > 0 and ixx + iyy >= izz and iyy + izz >= ixx
+                and izz + ixx >= iyy, "geometry.plate_inertia_diagonal",
+                self.plate_inertia_diagonal, "positive and satisfying the triangle inequality")
+        # The home pose must exist: the leg must reach over the horizontal offset.
+        offset = float(np.max(np.linalg.norm(self._horizontal_offsets(), axis=1)))
+        require(offset < self.home_length, "geometry.home_length", self.home_length,
+                f"> the horizontal leg offset {offset:.4f} m of this layout")
+
+    # -- attachment points ------------------------------------------------------------
+    def _angles(self) -> tuple[np.ndarray, np.ndarray]:
+        db = math.radians(self.base_pair_half_angle_deg)
+        dt = math.radians(self.top_pair_half_angle_deg)
+        c = np.radians([0.0, 0.0, 120.0, 120.0, 240.0, 240.0])
+        base = c + db * np.array([-1, 1, -1, 1, -1, 1])
+        # Base point at c - db joins the top pair centred at c - 60 deg (its + side);
+        # base point at c + db joins the pair at c + 60 deg (its - side).
+        top = c + np.array([-1, 1, -1, 1, -1, 1]) * (math.radians(60.0) - dt)
+        return base, top
+
+    def _horizontal_offsets(self) -> np.ndarray:
+        return self.top_points[:, :2] - self.base_points[:, :2]
+
+    @property
+    def base_points(self) -> np.ndarray:
+        """a_i in frame L (6x3, m), in the base plane z = 0."""
+        base, _ = self._angles()
+        return np.column_stack([self.base_radius * np.cos(base),
+                                self.base_radius * np.sin(base), np.zeros(6)])
+
+    @property
+    def top_points(self) -> np.ndarray:
+        """b_i in frame U (6x3, m), in the plate plane z = 0."""
+        _, top = self._angles()
+        return np.column_stack([self.top_radius * np.cos(top),
+                                self.top_radius * np.sin(top), np.zeros(6)])
+
+    # -- derived quantities -----------------------------------------------------------
+    @property
+    def home_height(self) -> float:
+        """Height of U above L with the plate level and every leg at ``home_length``."""
+        offset = np.linalg.norm(self._horizontal_offsets(), axis=1)
+        return float(math.sqrt(self.home_length**2 - offset[0] ** 2))
+
+    @property
+    def home_pose(self) -> np.ndarray:
+        """q at home: [x, y, z, roll, pitch, yaw] = [0, 0, home_height, 0, 0, 0]."""
+        return np.array([0.0, 0.0, self.home_height, 0.0, 0.0, 0.0])
+
+    @property
+    def plate_inertia(self) -> np.ndarray:
+        """Rotational inertia of the plate about its centre of mass (U's origin), in U."""
+        return np.diag(self.plate_inertia_diagonal)
+
+    @property
+    def stroke_min(self) -> float:
+        return self.stroke[0]
+
+    @property
+    def stroke_max(self) -> float:
+        return self.stroke[1]

@@ -1,0 +1,309 @@
+"""Inverse and forward kinematics and the Jacobian of the 6-6 platform (paper Sec. 2, 4).
+
+Task coordinates (SPEC section 1): ``q = [x, y, z, roll, pitch, yaw]``, translation of U's
+origin in L, then ``R_LU = Rz(yaw) Ry(pitch) Rx(roll)`` (Drake's ``RollPitchYaw``).
+``qdot`` holds Euler-angle rates; ``omega_L = E(eta) eta_dot``.
+
+Every function here accepts a single pose ``(6,)`` or a batch ``(N, 6)``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import PlatformGeometry
+
+#: Largest admissible condition number of J before Newton-Raphson gives up.
+SINGULAR_CONDITION = 1e8
+#: A Newton step larger than this (m or rad) triggers the condition-number check.
+LARGE_STEP = 0.05
+
+
+def rotation_matrix(eta) -> np.ndarray:
+    """R_LU = Rz(gamma) Ry(beta) Rx(alpha) for ``eta = [alpha, beta, gamma]``; batched."""
+    eta = np.asarray(eta, dtype=float)
+    ca, cb, cg = np.cos(eta[..., 0]), np.cos(eta[..., 1]), np.cos(eta[..., 2])
+    sa, sb, sg = np.sin(eta[..., 0]), np.sin(eta[..., 1]), np.sin(eta[..., 2])
+    R = np.empty(eta.shape[:-1] + (3, 3))
+    R[..., 0, 0] = cg * cb
+    R[..., 0, 1] = cg * sb * sa - sg * ca
+    R[..., 0, 2] = cg * sb * ca + sg * sa
+    R[..., 1, 0] = sg * cb
+    R[..., 1, 1] = sg * sb * sa + cg * ca
+    R[..., 1, 2] = sg * sb * ca - cg * sa
+    R[..., 2, 0] = -sb
+    R[..., 2, 1] = cb * sa
+    R[..., 2, 2] = cb * ca
+    return R
+
+
+def euler_rate_matrix(eta) -> np.ndarray:
+    """E(eta) with ``omega_L = E eta_dot`` (SPEC section 1); batched."""
+    eta = np.asarray(eta, dtype=float)
+    cb, cg = np.cos(eta[..., 1]), np.cos(eta[..., 2])
+    sb, sg = np.sin(eta[..., 1]), np.sin(eta[..., 2])
+    E = np.zeros(eta.shape[:-1] + (3, 3))
+    E[..., 0, 0] = cb * cg
+    E[..., 0, 1] = -sg
+    E[..., 1, 0] = cb * sg
+    E[..., 1, 1] = cg
+    E[..., 2, 0] = -sb
+    E[..., 2, 2] = 1.0
+    return E
+
+
+def leg_vectors(geometry: PlatformGeometry, q) -> np.ndarray:
+    """d_i = p + R b_i - a_i in L, shape (..., 6, 3)."""
+    q = np.asarray(q, dtype=float)
+    R = rotation_matrix(q[..., 3:6])
+    Rb = np.einsum("...jk,ik->...ij", R, geometry.top_points)
+    return q[..., None, 0:3] + Rb - geometry.base_points
+
+
+def inverse_kinematics(geometry: PlatformGeometry, q) -> np.ndarray:
+    """Leg lengths ``l_i = ||p + R b_i - a_i||`` (paper Sec. 2), shape (..., 6)."""
+    d = leg_vectors(geometry, q)
+    return np.sqrt(np.einsum("...ij,...ij->...i", d, d))
+
+
+def jacobian(geometry: PlatformGeometry, q) -> np.ndarray:
+    """J = dl/dq (..., 6, 6), so ``ldot = J qdot`` and the task force of ``f`` is ``J^T f``.
+
+    Row i is ``[n_i^T, ((R b_i) x n_i)^T E(eta)]`` (SPEC section 1).
+    """
+    q = np.asarray(q, dtype=float)
+    R = rotation_matrix(q[..., 3:6])
+    Rb = np.einsum("...jk,ik->...ij", R, geometry.top_points)
+    d = q[..., None, 0:3] + Rb - geometry.base_points
+    n = d / np.sqrt(np.einsum("...ij,...ij->...i", d, d))[..., None]
+    moment = np.cross(Rb, n)
+    E = euler_rate_matrix(q[..., 3:6])
+    J = np.empty(q.shape[:-1] + (6, 6))
+    J[..., :, 0:3] = n
+    J[..., :, 3:6] = moment @ E
+    return J
+
+
+def body_rates_to_euler_rates(eta, omega_L) -> np.ndarray:
+    """eta_dot = E(eta)^-1 omega_L (SPEC section 1)."""
+    return np.linalg.solve(euler_rate_matrix(eta), np.asarray(omega_L, dtype=float))
+
+
+class FKStatus(enum.IntEnum):
+    """Outcome of a forward-kinematics solve. Zero is success."""
+
+    CONVERGED = 0
+    MAX_ITERATIONS = 1  # residual still above tolerance at the iteration cap
+    SINGULAR = 2  # J(q) too ill-conditioned to take a Newton step
+    MIRROR = 3  # the iterate left the upper assembly mode (plate at or below the base)
+    INVALID_INPUT = 4  # lengths not finite or not positive
+
+
+@dataclass(frozen=True)
+class FKResult:
+    """Pose and diagnostics of one forward-kinematics solve.
+
+    ``pose`` is always finite: on failure it is the best iterate found (lowest residual),
+    which is the warm start itself when no step improved on it.
+    """
+
+    pose: np.ndarray
+    status: FKStatus
+    iterations: int
+    residual: float  # max_i |IK(pose)_i - l_i|, m
+
+    @property
+    def converged(self) -> bool:
+        return self.status == FKStatus.CONVERGED
+
+
+class _ScalarKinematics:
+    """Allocation-light IK and Jacobian for one pose: the 3 ms estimator's hot path."""
+
+    def __init__(self, geometry: PlatformGeometry):
+        self.a = geometry.base_points.copy()
+        self.b = geometry.top_points.copy()
+        self.bx, self.by = self.b[:, 0].copy(), self.b[:, 1].copy()  # b_z = 0 by layout
+        self.planar_top = bool(np.all(self.b[:, 2] == 0.0))
+
+    def residual_and_jacobian(self, q, lengths, want_jacobian=True):
+        ca, sa = math.cos(q[3]), math.sin(q[3])
+        cb, sb = math.cos(q[4]), math.sin(q[4])
+        cg, sg = math.cos(q[5]), math.sin(q[5])
+        R = np.array([[cg * cb, cg * sb * sa - sg * ca, cg * sb * ca + sg * sa],
+                      [sg * cb, sg * sb * sa + cg * ca, sg * sb * ca - cg * sa],
+                      [-sb, cb * sa, cb * ca]])
+        Rb = self.b @ R.T
+        d = Rb + (q[0:3] - self.a)
+        ell = np.sqrt((d * d).sum(axis=1))
+        r = ell - lengths
+        if not want_jacobian:
+            return r, None
+        n = d / ell[:, None]
+        J = np.empty((6, 6))
+        J[:, 0:3] = n
+        m0 = Rb[:, 1] * n[:, 2] - Rb[:, 2] * n[:, 1]
+        m1 = Rb[:, 2] * n[:, 0] - Rb[:, 0] * n[:, 2]
+        m2 = Rb[:, 0] * n[:, 1] - Rb[:, 1] * n[:, 0]
+        # moment @ E with E = [[cb cg, -sg, 0], [cb sg, cg, 0], [-sb, 0, 1]]
+        J[:, 3] = cb * cg * m0 + cb * sg * m1 - sb * m2
+        J[:, 4] = -sg * m0 + cg * m1
+        J[:, 5] = m2
+        return r, J
+
+
+_SCALAR_CACHE: dict[int, tuple[PlatformGeometry, _ScalarKinematics]] = {}
+
+
+def _scalar_kinematics(geometry: PlatformGeometry) -> _ScalarKinematics:
+    entry = _SCALAR_CACHE.get(id(geometry))
+    if entry is None or entry[0] is not geometry:
+        entry = (geometry, _ScalarKinematics(geometry))
+        _SCALAR_CACHE[id(geometry)] = entry
+    return entry[1]
+
+
+def _max_abs(r) -> float:
+    return float(np.max(np.abs(r)))
+
+
+def forward_kinematics(geometry: PlatformGeometry, lengths, q_guess=None, tol: float = 1e-7,
+                       max_iterations: int = 20) -> FKResult:
+    """Solve ``IK(q) = lengths`` by Newton-Raphson (paper Sec. 4, step 3).
+
+    ``q <- q - J(q)^-1 (IK(q) - l)``, warm-started from ``q_guess`` (default: home), with a
+    backtracking step so the residual never grows, and stops at ``max |IK(q) - l| <= tol``
+    (m). It reports, and never raises or returns NaN, when the lengths are invalid, when
+    J is singular, when the iterate falls into the mirror mode (plate below the base) or
+    when the iteration cap is reached.
+    """
+    lengths = np.asarray(lengths, dtype=float)
+    q = (geometry.home_pose if q_guess is None else np.asarray(q_guess, dtype=float)).copy()
+    if lengths.shape != (6,) or not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
+        return FKResult(q, FKStatus.INVALID_INPUT, 0, math.inf)
+    if q.shape != (6,) or not np.all(np.isfinite(q)):
+        q = geometry.home_pose.copy()
+    kin = _scalar_kinematics(geometry)
+    r, J = kin.residual_and_jacobian(q, lengths)
+    err = _max_abs(r)
+    for iteration in range(1, max_iterations + 1):
+        if err <= tol:
+            return FKResult(q, FKStatus.CONVERGED, iteration - 1, err)
+        try:
+            step = np.linalg.solve(J, r)
+        except np.linalg.LinAlgError:
+            return FKResult(q, FKStatus.SINGULAR, iteration - 1, err)
+        # A large step is the symptom of a near-singular J: only then pay for cond(J).
+        if not np.all(np.isfinite(step)) or (
+                _max_abs(step) > LARGE_STEP and np.linalg.cond(J) > SINGULAR_CONDITION):
+            return FKResult(q, FKStatus.SINGULAR, iteration - 1, err)
+        # Backtracking: halve the step until the residual decreases (at most 8 times).
+        scale = 1.0
+        for _ in range(8):
+            q_new = q - scale * step
+            r_new, J_new = kin.residual_and_jacobian(q_new, lengths)
+            err_new = _max_abs(r_new)
+            if err_new < err:
+                break
+            scale *= 0.5
+        else:
+            return FKResult(q, FKStatus.MAX_ITERATIONS, iteration, err)
+        if q_new[2] <= 0.0:
+            return FKResult(q, FKStatus.MIRROR, iteration, err)
+        q, r, J, err = q_new, r_new, J_new, err_new
+    status = FKStatus.CONVERGED if err <= tol else FKStatus.MAX_ITERATIONS
+    return FKResult(q, status, max_iterations, err)
+
+
+@dataclass(frozen=True)
+class FKBatchResult:
+    """Poses (N, 6) and per-solve status (N,), iterations (N,), residual (N,)."""
+
+    poses: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    residual: np.ndarray
+
+    @property
+    def converged(self) -> np.ndarray:
+        return self.status == FKStatus.CONVERGED
+
+
+def forward_kinematics_batch(geometry: PlatformGeometry, lengths, q_guess=None,
+                             tol: float = 1e-7, max_iterations: int = 20) -> FKBatchResult:
+    """:func:`forward_kinematics` for N length vectors at once, vectorised over N.
+
+    ``q_guess`` is (6,), (N, 6) or None (home). Same guards as the single solve; each row
+    stops updating as soon as it converges or fails.
+    """
+    lengths = np.atleast_2d(np.asarray(lengths, dtype=float))
+    n = lengths.shape[0]
+    guess = geometry.home_pose if q_guess is None else np.asarray(q_guess, dtype=float)
+    q = np.broadcast_to(guess, (n, 6)).copy()
+    status = np.full(n, FKStatus.MAX_ITERATIONS, dtype=np.int8)
+    iterations = np.zeros(n, dtype=np.int32)
+    valid = np.all(np.isfinite(lengths), axis=1) & np.all(lengths > 0, axis=1)
+    bad_guess = ~np.all(np.isfinite(q), axis=1)
+    q[bad_guess] = geometry.home_pose
+    status[~valid] = FKStatus.INVALID_INPUT
+    residual = np.full(n, np.inf)
+    active = valid.copy()
+    safe_lengths = np.where(valid[:, None], lengths, geometry.home_length)
+    r = inverse_kinematics(geometry, q) - safe_lengths
+    err = np.max(np.abs(r), axis=1)
+    residual[valid] = err[valid]
+    for _ in range(max_iterations):
+        done = active & (err <= tol)
+        status[done] = FKStatus.CONVERGED
+        active &= ~done
+        if not active.any():
+            break
+        idx = np.flatnonzero(active)
+        J = jacobian(geometry, q[idx])
+        # Exactly singular rows would make the stacked solve raise: mark them first.
+        singular = np.abs(np.linalg.det(J)) < 1e-300
+        with np.errstate(all="ignore"):
+            step = np.zeros((idx.size, 6))
+            step[~singular] = np.linalg.solve(J[~singular], r[idx][~singular][..., None])[..., 0]
+        suspicious = ~singular & ~(np.max(np.abs(step), axis=1) <= LARGE_STEP)
+        if suspicious.any():
+            cond = np.linalg.cond(J[suspicious])
+            singular[np.flatnonzero(suspicious)[~(cond <= SINGULAR_CONDITION)]] = True
+        status[idx[singular]] = FKStatus.SINGULAR
+        active[idx[singular]] = False
+        idx, step = idx[~singular], step[~singular]
+        if idx.size == 0:
+            break
+        scale = np.ones(idx.size)
+        accepted = np.zeros(idx.size, dtype=bool)
+        q_new = q[idx].copy()
+        err_new = err[idx].copy()
+        r_new = r[idx].copy()
+        for _ in range(8):
+            trial = q[idx] - scale[:, None] * step
+            r_trial = inverse_kinematics(geometry, trial) - safe_lengths[idx]
+            e_trial = np.max(np.abs(r_trial), axis=1)
+            better = ~accepted & (e_trial < err[idx])
+            q_new[better], r_new[better], err_new[better] = trial[better], r_trial[better], \
+                e_trial[better]
+            accepted |= better
+            if accepted.all():
+                break
+            scale[~accepted] *= 0.5
+        stalled = idx[~accepted]
+        status[stalled] = FKStatus.MAX_ITERATIONS
+        active[stalled] = False
+        mirror = accepted & (q_new[:, 2] <= 0.0)
+        status[idx[mirror]] = FKStatus.MIRROR
+        active[idx[mirror]] = False
+        ok = accepted & ~mirror
+        q[idx[ok]], r[idx[ok]], err[idx[ok]] = q_new[ok], r_new[ok], err_new[ok]
+        iterations[idx[ok]] += 1
+        residual[idx[ok]] = err_new[ok]
+    done = active & (err <= tol)
+    status[done] = FKStatus.CONVERGED
+    return FKBatchResult(q, status, iterations, residual)
