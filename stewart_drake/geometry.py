@@ -9,17 +9,16 @@ base point is joined to the nearest point of the neighbouring top pair. Leg ``i`
 ``base_points[i]`` (frame L) to ``top_points[i]`` (frame U).
 """
 
-from __future__ import annotations
-
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from .errors import require
 
 
-@dataclass(frozen=True)
+@dataclass
 class CylinderParameters:
     """One electric cylinder (leg): housing on a universal joint, rod on a prismatic joint.
 
@@ -43,6 +42,9 @@ class CylinderParameters:
     amplifier_gain: float = 267.0  # N/V
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
         for name in ("housing_mass", "housing_length", "housing_radius", "rod_mass",
                      "rod_length", "rod_radius", "gear_ratio", "effort_limit",
                      "amplifier_gain"):
@@ -59,37 +61,55 @@ class CylinderParameters:
         return self.rotor_inertia * self.gear_ratio**2
 
 
-@dataclass(frozen=True)
+_DERIVED = ("base_points", "top_points", "home_height")
+
+
+@dataclass
 class PlatformGeometry:
     """Paper Table 1 plus the symmetric 6-6 layout of SPEC section 2. SI units throughout.
 
-    ``PlatformGeometry()`` is the paper's platform.
+    ``PlatformGeometry()`` is the paper's platform. Derived arrays (``base_points``,
+    ``top_points``, ``home_pose``) are computed once and read-only; setting a field
+    recomputes them (call :meth:`validate` after changing fields by hand).
     """
 
     base_radius: float = 0.24  # R_L, m
     top_radius: float = 0.16  # R_U, m
     base_pair_half_angle_deg: float = 10.0
     top_pair_half_angle_deg: float = 10.0
-    stroke: tuple[float, float] = (0.365, 0.51)  # l_min, l_max, m
+    stroke: list[float] = field(default_factory=lambda: [0.365, 0.51])  # l_min, l_max, m
     home_length: float = 0.435  # nominal leg length, m
     plate_mass: float = 24.0  # kg
-    plate_inertia_diagonal: tuple[float, float, float] = (0.4315, 0.4316, 0.6111)  # kg m^2
+    plate_inertia_diagonal: list[float] = field(
+        default_factory=lambda: [0.4315, 0.4316, 0.6111])  # Ixx, Iyy, Izz, kg m^2
     plate_radius: float = 0.20  # m, visual only
     plate_thickness: float = 0.02  # m, visual only
     cylinder: CylinderParameters = field(default_factory=CylinderParameters)
 
+    def __setattr__(self, name, value):
+        super().__setattr__(name, value)
+        for derived in _DERIVED:
+            self.__dict__.pop(derived, None)
+
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Check every field; ConfigurationError names the first one out of range."""
+        self.cylinder.validate()
         for name in ("base_radius", "top_radius", "plate_mass", "home_length"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, f"geometry.{name}", value, "> 0")
         for name in ("base_pair_half_angle_deg", "top_pair_half_angle_deg"):
             value = getattr(self, name)
             require(0 < value < 60, f"geometry.{name}", value, "(0, 60) deg")
+        require(len(self.stroke) == 2 and 0 < self.stroke[0] < self.stroke[1],
+                "geometry.stroke", self.stroke, "[l_min, l_max] with 0 < l_min < l_max")
         lo, hi = self.stroke
-        require(len(self.stroke) == 2 and 0 < lo < hi, "geometry.stroke", self.stroke,
-                "(l_min, l_max) with 0 < l_min < l_max")
         require(lo < self.home_length < hi, "geometry.home_length", self.home_length,
                 f"inside the stroke ({lo}, {hi})")
+        require(len(self.plate_inertia_diagonal) == 3, "geometry.plate_inertia_diagonal",
+                self.plate_inertia_diagonal, "3 values [Ixx, Iyy, Izz]")
         ixx, iyy, izz = self.plate_inertia_diagonal
         require(min(ixx, iyy, izz) > 0 and ixx + iyy >= izz and iyy + izz >= ixx
                 and izz + ixx >= iyy, "geometry.plate_inertia_diagonal",
@@ -113,22 +133,22 @@ class PlatformGeometry:
     def _horizontal_offsets(self) -> np.ndarray:
         return self.top_points[:, :2] - self.base_points[:, :2]
 
-    @property
+    @cached_property
     def base_points(self) -> np.ndarray:
         """a_i in frame L (6x3, m), in the base plane z = 0."""
         base, _ = self._angles()
-        return np.column_stack([self.base_radius * np.cos(base),
-                                self.base_radius * np.sin(base), np.zeros(6)])
+        return _read_only(np.column_stack([self.base_radius * np.cos(base),
+                                           self.base_radius * np.sin(base), np.zeros(6)]))
 
-    @property
+    @cached_property
     def top_points(self) -> np.ndarray:
         """b_i in frame U (6x3, m), in the plate plane z = 0."""
         _, top = self._angles()
-        return np.column_stack([self.top_radius * np.cos(top),
-                                self.top_radius * np.sin(top), np.zeros(6)])
+        return _read_only(np.column_stack([self.top_radius * np.cos(top),
+                                           self.top_radius * np.sin(top), np.zeros(6)]))
 
     # -- derived quantities -----------------------------------------------------------
-    @property
+    @cached_property
     def home_height(self) -> float:
         """Height of U above L with the plate level and every leg at ``home_length``."""
         offset = np.linalg.norm(self._horizontal_offsets(), axis=1)
@@ -151,3 +171,8 @@ class PlatformGeometry:
     @property
     def stroke_max(self) -> float:
         return self.stroke[1]
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array

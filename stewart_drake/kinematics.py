@@ -156,15 +156,17 @@ class _ScalarKinematics:
         return r, J
 
 
-_SCALAR_CACHE: dict[int, tuple[PlatformGeometry, _ScalarKinematics]] = {}
+_SCALAR_CACHE: dict[int, tuple[np.ndarray, np.ndarray, _ScalarKinematics]] = {}
 
 
 def _scalar_kinematics(geometry: PlatformGeometry) -> _ScalarKinematics:
+    """Per-geometry cache, keyed on the geometry's (recomputed-on-change) point arrays."""
     entry = _SCALAR_CACHE.get(id(geometry))
-    if entry is None or entry[0] is not geometry:
-        entry = (geometry, _ScalarKinematics(geometry))
+    if entry is None or entry[0] is not geometry.base_points or \
+            entry[1] is not geometry.top_points:
+        entry = (geometry.base_points, geometry.top_points, _ScalarKinematics(geometry))
         _SCALAR_CACHE[id(geometry)] = entry
-    return entry[1]
+    return entry[2]
 
 
 def _max_abs(r) -> float:

@@ -1,0 +1,96 @@
+"""Per-cylinder force elements on the plant's applied-generalized-force input, in C++.
+
+A force law written once over a math namespace (:data:`NUMPY` for arrays, :data:`SYMBOLIC`
+for Drake expressions) becomes a ``SymbolicVectorSystem`` (a C++ LeafSystem: no Python in
+the plant's derivative evaluations) between two ``MatrixGain`` maps that gather the legs'
+``[l, ldot]`` from the plant state and scatter the six axial forces into the generalized
+force vector. The result is a small Diagram with named ports ``plant_state`` (in) and
+``generalized_force`` (out).
+"""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pydrake.symbolic as sym
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, SymbolicVectorSystem
+
+#: Elementwise math on numpy arrays.
+NUMPY = SimpleNamespace(exp=np.exp, maximum=np.maximum, where=np.where)
+#: The same operations on pydrake.symbolic expressions.
+SYMBOLIC = SimpleNamespace(exp=sym.exp, maximum=sym.max, where=sym.if_then_else)
+
+
+class LegForceLaw:
+    """Interface of a law acting on each rod along its leg.
+
+    ``num_states`` continuous states per leg (0 for a memoryless law);
+    ``rates(i, z, l, v, m)`` -> list of state rates of leg i; ``force(i, z, l, v, m)`` ->
+    axial force on rod i (N, positive extends). ``l`` is the cylinder length.
+    """
+
+    num_states = 0
+
+    def rates(self, i, z, l, v, m):
+        return []
+
+    def force(self, i, z, l, v, m):
+        raise NotImplementedError
+
+
+def build_leg_force_element(name: str, law: LegForceLaw, leg_position_indices,
+                            leg_velocity_indices, num_positions: int, num_velocities: int,
+                            length_offset: float = 0.0):
+    """Diagram ``name``: plant_state -> [l, ldot] -> law -> generalized_force (nv).
+
+    ``l = q + length_offset`` for each leg's prismatic coordinate q; a law that does not
+    use ``l`` may pass ``leg_position_indices=None``.
+    """
+    v_index = np.asarray(leg_velocity_indices, dtype=int)
+    n_legs = len(v_index)
+    nx = num_positions + num_velocities
+    gather = np.zeros((2 * n_legs, nx))
+    if leg_position_indices is not None:  # else the law sees l = length_offset
+        gather[np.arange(n_legs), np.asarray(leg_position_indices, dtype=int)] = 1.0
+    gather[n_legs + np.arange(n_legs), num_positions + v_index] = 1.0
+    scatter = np.zeros((num_velocities, n_legs))
+    scatter[v_index, np.arange(n_legs)] = 1.0
+
+    builder = DiagramBuilder()
+    select = builder.AddNamedSystem("gather_legs", MatrixGain(gather))
+    place = builder.AddNamedSystem("scatter_forces", MatrixGain(scatter))
+    u = sym.MakeVectorContinuousVariable(2 * n_legs, "u")
+    ns = law.num_states
+    z = sym.MakeVectorContinuousVariable(ns * n_legs, "z") if ns else np.array([])
+    lengths = [u[i] + length_offset for i in range(n_legs)]
+    speeds = [u[n_legs + i] for i in range(n_legs)]
+    rates, forces = [], []
+    for i in range(n_legs):
+        zi = z[ns * i:ns * (i + 1)]
+        rates += [r + sym.Expression(0.0) for r in law.rates(i, zi, lengths[i], speeds[i],
+                                                              SYMBOLIC)]
+        forces.append(law.force(i, zi, lengths[i], speeds[i], SYMBOLIC) + sym.Expression(0.0))
+    if not ns:  # SymbolicVectorSystem needs a state; a constant one costs nothing
+        z, rates = sym.MakeVectorContinuousVariable(1, "unused"), [sym.Expression(0.0)]
+    core = builder.AddNamedSystem("law", SymbolicVectorSystem(
+        state=z, input=u, dynamics=rates, output=forces))
+    builder.ExportInput(select.get_input_port(), "plant_state")
+    builder.Connect(select.get_output_port(), core.get_input_port())
+    builder.Connect(core.get_output_port(), place.get_input_port())
+    builder.ExportOutput(place.get_output_port(), "generalized_force")
+    diagram = builder.Build()
+    diagram.set_name(name)
+    return diagram
+
+
+def build_zero_force_element(name: str, num_positions: int, num_velocities: int):
+    """The same ports, no force: stands in for a disabled element."""
+    builder = DiagramBuilder()
+    select = builder.AddNamedSystem("ignore_state", MatrixGain(
+        np.zeros((1, num_positions + num_velocities))))
+    zero = builder.AddNamedSystem("zero", ConstantVectorSource(np.zeros(num_velocities)))
+    builder.ExportInput(select.get_input_port(), "plant_state")
+    builder.ExportOutput(zero.get_output_port(), "generalized_force")
+    diagram = builder.Build()
+    diagram.set_name(name)
+    return diagram

@@ -1,0 +1,402 @@
+"""The simulated platform: MultibodyPlant + SceneGraph with closed loops, friction, end stops.
+
+:func:`add_stewart_platform` parses the SDFormat model (SPEC section 3) into a builder and
+adds the force elements that a continuous plant lacks: per-cylinder dry friction
+(:mod:`.friction`; viscous friction is native joint damping) and the stroke end stops
+(:mod:`.end_stops`), plus :class:`PlatformTruth`, which reads the true task pose, its
+velocity, the leg lengths and the loop-closure gap off the plant state.
+
+Two closures from the same model and geometry: ``bushing`` (default; a continuous plant,
+integrate it with :func:`default_simulator_config`) and ``ball_constraint`` (Drake's SAP
+ball constraints on a discrete plant).
+"""
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Adder
+
+from .end_stops import CylinderEndStops, EndStopConfig
+from .errors import ConfigurationError, require
+from .friction import CylinderFriction, FrictionConfig
+from .geometry import PlatformGeometry
+from .kinematics import euler_rate_matrix, inverse_kinematics, rotation_matrix
+from .model import (CLOSURES, MODEL_NAME, REPO_MODEL_PATH, BushingParameters,
+                    leg_home_rotations, model_sdf)
+
+
+@dataclass
+class PlantConfig:
+    """How the plant is built. SI units."""
+
+    closure: str = "bushing"  # "bushing" (continuous) or "ball_constraint" (discrete SAP)
+    bushing_stiffness: float = 1e7  # N/m
+    bushing_damping: float = 2e3  # N s/m
+    discrete_time_step: float = 1e-3  # s, ball_constraint only
+    model_file: str = ""  # empty: the model generated from the geometry
+    friction: FrictionConfig = field(default_factory=FrictionConfig)
+    end_stops: EndStopConfig = field(default_factory=EndStopConfig)
+
+    def __post_init__(self):
+        require(self.closure in CLOSURES, "plant.closure", self.closure, f"one of {CLOSURES}")
+        require(1e-5 <= self.discrete_time_step <= 1e-2, "plant.discrete_time_step",
+                self.discrete_time_step, "[1e-5, 1e-2] s")
+        self.bushing  # validates the bushing parameters
+
+    @property
+    def bushing(self) -> BushingParameters:
+        return BushingParameters(self.bushing_stiffness, self.bushing_damping)
+
+    @property
+    def time_step(self) -> float:
+        return 0.0 if self.closure == "bushing" else self.discrete_time_step
+
+
+def default_simulator_config(config: PlantConfig = PlantConfig()) -> SimulatorConfig:
+    """Integrator settings chosen by measurement (see benchmarks/plant_benchmark.py).
+
+    The bushing plant is stiff (k = 1e7 N/m against a few kg), so it takes the implicit
+    ``radau3`` at accuracy 1e-3; the discrete SAP plant has no continuous state.
+    """
+    if config.closure == "bushing":
+        return SimulatorConfig(integration_scheme="radau3", accuracy=1e-3,
+                               max_step_size=0.003, use_error_control=True,
+                               target_realtime_rate=0.0, publish_every_time_step=False)
+    return SimulatorConfig(integration_scheme="runge_kutta2", max_step_size=0.003,
+                           target_realtime_rate=0.0, publish_every_time_step=False)
+
+
+def _leg_angles_and_rates(R0, d, ddot):
+    """Universal-joint angles (and rates) that point a leg's z axis along ``d``.
+
+    R_F0,M = Rx(t0) Ry(t1) maps z to [sin t1, -sin t0 cos t1, cos t0 cos t1] = u (in F0).
+    """
+    length = np.linalg.norm(d)
+    u = R0.T @ d / length
+    ldot = float(u @ (R0.T @ ddot))
+    udot = (R0.T @ ddot - ldot * u) / length
+    t1 = math.asin(max(-1.0, min(1.0, u[0])))
+    t0 = math.atan2(-u[1], u[2])
+    t1dot = udot[0] / math.cos(t1)
+    t0dot = (-udot[1] * u[2] + u[1] * udot[2]) / (u[1] ** 2 + u[2] ** 2)
+    return (t0, t1), (t0dot, t1dot), length, ldot
+
+
+class PlatformTruth(LeafSystem):
+    """Ground truth read off the plant state (for sensors, logging and validation).
+
+    Input ``plant_state``. Outputs ``task_pose`` q (6), ``task_velocity`` qdot (6, Euler
+    rates, SPEC 1), ``leg_lengths`` (6, the cylinders' lengths: prismatic coordinate +
+    home length), ``leg_velocities`` (6) and ``closure_gap`` (6, m: distance between each
+    rod tip and its plate anchor, the bushing stretch).
+    """
+
+    def __init__(self, platform):
+        super().__init__()
+        self._g = platform.geometry
+        self._R0 = leg_home_rotations(platform.geometry)
+        nq = platform.plant.num_positions()
+        self._nq = nq
+        self._iq_plate = platform.plate_position_start
+        self._iv_plate = nq + platform.plate_velocity_start
+        self._iq_leg = np.asarray(platform.leg_position_indices)
+        self._iv_leg = nq + np.asarray(platform.leg_velocity_indices)
+        self._iq_u = np.asarray(platform.universal_position_indices)
+        self.DeclareVectorInputPort("plant_state", nq + platform.plant.num_velocities())
+        deps = {self.all_input_ports_ticket()}
+        self.DeclareVectorOutputPort("task_pose", 6, self._calc_pose, deps)
+        self.DeclareVectorOutputPort("task_velocity", 6, self._calc_velocity, deps)
+        self.DeclareVectorOutputPort("leg_lengths", 6, self._calc_lengths, deps)
+        self.DeclareVectorOutputPort("leg_velocities", 6, self._calc_leg_velocities, deps)
+        self.DeclareVectorOutputPort("closure_gap", 6, self._calc_gap, deps)
+
+    def _x(self, context):
+        return self.get_input_port(0).Eval(context)
+
+    def _plate(self, x):
+        quat = x[self._iq_plate:self._iq_plate + 4]
+        p = x[self._iq_plate + 4:self._iq_plate + 7]
+        return quat / np.linalg.norm(quat), p
+
+    def task_pose_from_state(self, x):
+        quat, p = self._plate(x)
+        return np.concatenate([p, RollPitchYaw(Quaternion(quat)).vector()])
+
+    def _calc_pose(self, context, output):
+        output.SetFromVector(self.task_pose_from_state(self._x(context)))
+
+    def _calc_velocity(self, context, output):
+        x = self._x(context)
+        eta = self.task_pose_from_state(x)[3:]
+        w = x[self._iv_plate:self._iv_plate + 3]
+        v = x[self._iv_plate + 3:self._iv_plate + 6]
+        output.SetFromVector(np.concatenate([v, np.linalg.solve(euler_rate_matrix(eta), w)]))
+
+    def _calc_lengths(self, context, output):
+        output.SetFromVector(self._x(context)[self._iq_leg] + self._g.home_length)
+
+    def _calc_leg_velocities(self, context, output):
+        output.SetFromVector(self._x(context)[self._iv_leg])
+
+    def rod_tips(self, x) -> np.ndarray:
+        """Rod tip positions in L (6x3) from the legs' joint coordinates."""
+        tips = np.empty((6, 3))
+        a = self._g.base_points
+        for i in range(6):
+            t0, t1 = x[self._iq_u[i]], x[self._iq_u[i] + 1]
+            u = np.array([math.sin(t1), -math.sin(t0) * math.cos(t1),
+                          math.cos(t0) * math.cos(t1)])
+            tips[i] = a[i] + (x[self._iq_leg[i]] + self._g.home_length) * (self._R0[i] @ u)
+        return tips
+
+    def _calc_gap(self, context, output):
+        x = self._x(context)
+        q = self.task_pose_from_state(x)
+        anchors = q[:3] + self._g.top_points @ rotation_matrix(q[3:]).T
+        output.SetFromVector(np.linalg.norm(self.rod_tips(x) - anchors, axis=1))
+
+
+@dataclass
+class StewartPlatform:
+    """Handles to the platform's systems inside a builder, and state helpers."""
+
+    geometry: PlatformGeometry
+    config: PlantConfig
+    plant: object
+    scene_graph: object
+    truth: PlatformTruth = None
+    friction: CylinderFriction = None
+    end_stops: CylinderEndStops = None
+    universal_joints: list = field(default_factory=list)
+    prismatic_joints: list = field(default_factory=list)
+    model_source: str = ""
+
+    # -- indices ----------------------------------------------------------------------
+    @property
+    def plate(self):
+        return self.plant.GetBodyByName("top_plate")
+
+    @property
+    def plate_position_start(self) -> int:
+        return self.plate.floating_positions_start()
+
+    @property
+    def plate_velocity_start(self) -> int:
+        return self.plate.floating_velocities_start_in_v()
+
+    @property
+    def leg_position_indices(self) -> list[int]:
+        return [j.position_start() for j in self.prismatic_joints]
+
+    @property
+    def leg_velocity_indices(self) -> list[int]:
+        return [j.velocity_start() for j in self.prismatic_joints]
+
+    @property
+    def universal_position_indices(self) -> list[int]:
+        return [j.position_start() for j in self.universal_joints]
+
+    # -- ports ------------------------------------------------------------------------
+    @property
+    def force_input(self):
+        """Cylinder forces (6, N) along each leg, base to plate positive."""
+        return self.plant.get_actuation_input_port()
+
+    # -- state ------------------------------------------------------------------------
+    def check_pose(self, q, field_name="initial pose"):
+        """Refuse a pose whose legs leave the stroke (ConfigurationError)."""
+        q = np.asarray(q, dtype=float)
+        require(q.shape == (6,) and np.all(np.isfinite(q)), field_name, q.tolist(),
+                "6 finite numbers [x, y, z, roll, pitch, yaw] (m, rad)")
+        lengths = inverse_kinematics(self.geometry, q)
+        lo, hi = self.geometry.stroke
+        for i, ell in enumerate(lengths):
+            if not lo <= ell <= hi:
+                raise ConfigurationError(
+                    f"{field_name} = {np.round(q, 6).tolist()} is outside the workspace: "
+                    f"leg {i + 1} would be {ell:.4f} m, allowed [{lo}, {hi}] m")
+
+    def set_task_state(self, plant_context, q, qdot=None) -> None:
+        """Put the plate at pose ``q`` with rates ``qdot`` and solve every leg's joint
+        angles, extension and rates so that each loop is closed exactly."""
+        self.check_pose(q)
+        q = np.asarray(q, dtype=float)
+        qdot = np.zeros(6) if qdot is None else np.asarray(qdot, dtype=float)
+        require(qdot.shape == (6,) and np.all(np.isfinite(qdot)), "initial velocity",
+                qdot.tolist(), "6 finite numbers (m/s, rad/s)")
+        R = rotation_matrix(q[3:])
+        omega = euler_rate_matrix(q[3:]) @ qdot[3:]
+        plant, g = self.plant, self.geometry
+        plant.SetFreeBodyPose(plant_context, self.plate,
+                              RigidTransform(RollPitchYaw(q[3:]), q[:3]))
+        plant.SetFreeBodySpatialVelocity(plant_context, self.plate,
+                                         SpatialVelocity(omega, qdot[:3]))
+        R0 = leg_home_rotations(g)
+        for i in range(6):
+            Rb = R @ g.top_points[i]
+            d = q[:3] + Rb - g.base_points[i]
+            ddot = qdot[:3] + np.cross(omega, Rb)
+            angles, rates, length, ldot = _leg_angles_and_rates(R0[i], d, ddot)
+            self.universal_joints[i].set_angles(plant_context, angles)
+            self.universal_joints[i].set_angular_rates(plant_context, rates)
+            self.prismatic_joints[i].set_translation(plant_context, length - g.home_length)
+            self.prismatic_joints[i].set_translation_rate(plant_context, ldot)
+
+    def closure_constraint_jacobian(self, plant_context) -> np.ndarray:
+        """J_c (18 x nv): the rate of (rod tip - plate anchor) of each leg, stacked."""
+        plant = self.plant
+        world = plant.world_frame()
+        rows = []
+        for i in range(6):
+            tip = plant.GetFrameByName(f"leg{i + 1}_tip")
+            anchor = plant.GetFrameByName(f"top_anchor{i + 1}")
+            Jt = plant.CalcJacobianTranslationalVelocity(
+                plant_context, JacobianWrtVariable.kV, tip, np.zeros(3), world, world)
+            Ja = plant.CalcJacobianTranslationalVelocity(
+                plant_context, JacobianWrtVariable.kV, anchor, np.zeros(3), world, world)
+            rows.append(Jt - Ja)
+        return np.vstack(rows)
+
+    def static_balance(self, plant_context, q, iterations: int = 6) -> np.ndarray:
+        """Cylinder forces that hold the whole mechanism (legs included) at rest at ``q``.
+
+        Newton on the plant's own inverse dynamics: the generalized force still missing
+        for rest, ``r = ID(q, v = 0, vdot = 0; gravity, bushings) - B f``, is split by
+        ``[B, J_c^T] [df; dlambda] = r`` into cylinder forces and loop forces (on each rod
+        tip), and each bushing is stretched by ``-dlambda / k`` to carry its share. Leaves
+        the context in that equilibrium and returns f (N).
+        """
+        require(self.config.closure == "bushing", "plant.closure", self.config.closure,
+                "'bushing' for a static balance with stretched bushings")
+        self.set_task_state(plant_context, q)
+        plant, k, g = self.plant, self.config.bushing_stiffness, self.geometry
+        B = plant.MakeActuationMatrix()
+        R0 = leg_home_rotations(g)
+        nv = plant.num_velocities()
+        zero = np.zeros(nv)
+        f = np.zeros(6)
+        for _ in range(iterations):
+            forces = MultibodyForces(plant)
+            plant.CalcForceElementsContribution(plant_context, forces)
+            residual = plant.CalcInverseDynamics(plant_context, zero, forces) - B @ f
+            Jc = self.closure_constraint_jacobian(plant_context)
+            step = np.linalg.solve(np.hstack([B, Jc.T]), residual)
+            f = f + step[:6]
+            dlam = step[6:].reshape(6, 3)
+            x = np.concatenate([plant.GetPositions(plant_context), zero])
+            tips = self.truth.rod_tips(x)
+            for i in range(6):
+                d = tips[i] - dlam[i] / k - g.base_points[i]
+                angles, _, length, _ = _leg_angles_and_rates(R0[i], d, np.zeros(3))
+                self.universal_joints[i].set_angles(plant_context, angles)
+                self.prismatic_joints[i].set_translation(plant_context, length - g.home_length)
+        plant.SetVelocities(plant_context, zero)
+        return f
+
+
+def _model_text(geometry: PlatformGeometry, config: PlantConfig) -> tuple[str, str]:
+    """(SDFormat text, where it came from)."""
+    if config.model_file:
+        path = Path(config.model_file)
+        if not path.is_file():
+            raise ConfigurationError(
+                f"plant.model_file = {config.model_file!r} is invalid: no such file")
+        return path.read_text(), str(path)
+    text = model_sdf(geometry, config.closure, config.bushing)
+    if REPO_MODEL_PATH.is_file() and REPO_MODEL_PATH.read_text() == text:
+        return text, str(REPO_MODEL_PATH)
+    return text, "generated from PlatformGeometry"
+
+
+def add_stewart_platform(builder: DiagramBuilder, geometry: PlatformGeometry = None,
+                         config: PlantConfig = None) -> StewartPlatform:
+    """Add the plant, SceneGraph, friction, end stops and truth systems to ``builder``.
+
+    The plant's actuation input (``platform.force_input``) is left for the controller.
+    """
+    geometry = PlatformGeometry() if geometry is None else geometry
+    config = PlantConfig() if config is None else config
+    text, source = _model_text(geometry, config)
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=config.time_step, discrete_contact_approximation="sap"
+                             if config.time_step > 0 else "tamsi"), builder)
+    parser = Parser(plant)
+    if config.model_file:
+        parser.AddModels(config.model_file)
+    else:
+        parser.AddModelsFromString(text, "sdf")
+    model = plant.GetModelInstanceByName(MODEL_NAME)
+    universal = [plant.GetJointByName(f"leg{i + 1}_universal", model) for i in range(6)]
+    prismatic = [plant.GetJointByName(f"leg{i + 1}_prismatic", model) for i in range(6)]
+    viscous = config.friction.viscous_array
+    for joint, b in zip(prismatic, viscous):
+        joint.set_default_damping(float(b))
+    plant.Finalize()
+    platform = StewartPlatform(geometry, config, plant, scene_graph,
+                               universal_joints=universal, prismatic_joints=prismatic,
+                               model_source=source)
+    _check_model_against_geometry(platform)
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    platform.truth = builder.AddNamedSystem("truth", PlatformTruth(platform))
+    builder.Connect(plant.get_state_output_port(), platform.truth.get_input_port(0))
+    platform.friction = builder.AddNamedSystem("friction", CylinderFriction(
+        config.friction, platform.leg_velocity_indices, nq, nv))
+    platform.end_stops = builder.AddNamedSystem("end_stops", CylinderEndStops(
+        config.end_stops, geometry.stroke, platform.leg_position_indices,
+        platform.leg_velocity_indices, nq, nv, length_offset=geometry.home_length))
+    adder = builder.AddNamedSystem("cylinder_forces_sum", Adder(2, nv))
+    for i, element in enumerate((platform.friction, platform.end_stops)):
+        builder.Connect(plant.get_state_output_port(), element.get_input_port(0))
+        builder.Connect(element.get_output_port(0), adder.get_input_port(i))
+    builder.Connect(adder.get_output_port(0), plant.get_applied_generalized_force_input_port())
+    return platform
+
+
+def _check_model_against_geometry(platform: StewartPlatform) -> None:
+    """The parsed model must agree with the one source of truth (ConfigurationError)."""
+    plant, g = platform.plant, platform.geometry
+    context = plant.CreateDefaultContext()
+    errors = []
+    for i in range(6):
+        X_WA = plant.GetFrameByName(f"base_anchor{i + 1}").CalcPoseInWorld(context)
+        if not np.allclose(X_WA.translation(), g.base_points[i], atol=1e-9):
+            errors.append(f"base point {i + 1}")
+        X_PB = plant.GetFrameByName(f"top_anchor{i + 1}").GetFixedPoseInBodyFrame()
+        if not np.allclose(X_PB.translation(), g.top_points[i], atol=1e-9):
+            errors.append(f"top point {i + 1}")
+        lo = platform.prismatic_joints[i].position_lower_limits()[0] + g.home_length
+        hi = platform.prismatic_joints[i].position_upper_limits()[0] + g.home_length
+        if not np.allclose([lo, hi], g.stroke, atol=1e-9):
+            errors.append(f"stroke of leg {i + 1}")
+    if not math.isclose(platform.plate.default_mass(), g.plate_mass, rel_tol=1e-9):
+        errors.append("plate mass")
+    if errors:
+        raise ConfigurationError(
+            f"plant.model_file = {platform.model_source!r} is invalid: it disagrees with "
+            f"the geometry on {', '.join(errors)}")
+
+
+def build_platform_diagram(geometry: PlatformGeometry = None, config: PlantConfig = None):
+    """A Diagram of the platform alone, with exported ports ``cylinder_forces`` (in) and
+    ``plant_state``, ``task_pose``, ``task_velocity``, ``leg_lengths``, ``leg_velocities``,
+    ``closure_gap`` (out). Returns (diagram, platform)."""
+    builder = DiagramBuilder()
+    platform = add_stewart_platform(builder, geometry, config)
+    builder.ExportInput(platform.force_input, "cylinder_forces")
+    builder.ExportOutput(platform.plant.get_state_output_port(), "plant_state")
+    for name in ("task_pose", "task_velocity", "leg_lengths", "leg_velocities",
+                 "closure_gap"):
+        builder.ExportOutput(platform.truth.GetOutputPort(name), name)
+    diagram = builder.Build()
+    diagram.set_name("stewart_platform")
+    return diagram, platform
