@@ -38,6 +38,27 @@ class LegForceLaw:
         raise NotImplementedError
 
 
+class SumOfLaws(LegForceLaw):
+    """Several laws acting on the same rods, evaluated in one system (their states
+    concatenated per leg)."""
+
+    def __init__(self, laws):
+        self.laws = list(laws)
+        self.num_states = sum(law.num_states for law in self.laws)
+
+    def _split(self, z):
+        start = 0
+        for law in self.laws:
+            yield law, z[start:start + law.num_states]
+            start += law.num_states
+
+    def rates(self, i, z, l, v, m):
+        return [r for law, zi in self._split(z) for r in law.rates(i, zi, l, v, m)]
+
+    def force(self, i, z, l, v, m):
+        return sum(law.force(i, zi, l, v, m) for law, zi in self._split(z))
+
+
 def build_leg_force_element(name: str, law: LegForceLaw, leg_position_indices,
                             leg_velocity_indices, num_positions: int, num_velocities: int,
                             length_offset: float = 0.0):

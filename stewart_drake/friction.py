@@ -39,8 +39,8 @@ class FrictionConfig:
     viscous: list[float] = field(default_factory=lambda: list(PAPER_VISCOUS))
     breakaway_ratio: float = 1.2  # F_s / F_c
     stribeck_velocity: float = 0.002  # v_s
-    bristle_stiffness: float = 3e6  # sigma0: presliding deflection F_s / sigma0 < 40 um
-    bristle_damping: float = 7e3  # sigma1: about critical for the ~5 kg of rod + rotor
+    bristle_stiffness: float = 1e6  # sigma0: presliding deflection F_s / sigma0 < 0.11 mm
+    bristle_damping: float = 2e3  # sigma1: damping ratio 0.46 with ~5 kg of rod + rotor
     micro_damping_velocity: float = 0.001  # v_d
 
     def __post_init__(self):

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgesv
 
 from .geometry import PlatformGeometry
 
@@ -122,38 +123,36 @@ class FKResult:
 
 
 class _ScalarKinematics:
-    """Allocation-light IK and Jacobian for one pose: the 3 ms estimator's hot path."""
+    """IK residual and Jacobian of one pose in plain Python floats: the 3 ms hot path
+    (estimator and controllers), about twice as fast as numpy on 6-element arrays."""
 
     def __init__(self, geometry: PlatformGeometry):
-        self.a = geometry.base_points.copy()
-        self.b = geometry.top_points.copy()
-        self.bx, self.by = self.b[:, 0].copy(), self.b[:, 1].copy()  # b_z = 0 by layout
-        self.planar_top = bool(np.all(self.b[:, 2] == 0.0))
+        a, b = geometry.base_points, geometry.top_points
+        self.legs = [tuple(float(v) for v in (*a[i], *b[i])) for i in range(6)]
 
     def residual_and_jacobian(self, q, lengths, want_jacobian=True):
-        ca, sa = math.cos(q[3]), math.sin(q[3])
-        cb, sb = math.cos(q[4]), math.sin(q[4])
-        cg, sg = math.cos(q[5]), math.sin(q[5])
-        R = np.array([[cg * cb, cg * sb * sa - sg * ca, cg * sb * ca + sg * sa],
-                      [sg * cb, sg * sb * sa + cg * ca, sg * sb * ca - cg * sa],
-                      [-sb, cb * sa, cb * ca]])
-        Rb = self.b @ R.T
-        d = Rb + (q[0:3] - self.a)
-        ell = np.sqrt((d * d).sum(axis=1))
-        r = ell - lengths
-        if not want_jacobian:
-            return r, None
-        n = d / ell[:, None]
-        J = np.empty((6, 6))
-        J[:, 0:3] = n
-        m0 = Rb[:, 1] * n[:, 2] - Rb[:, 2] * n[:, 1]
-        m1 = Rb[:, 2] * n[:, 0] - Rb[:, 0] * n[:, 2]
-        m2 = Rb[:, 0] * n[:, 1] - Rb[:, 1] * n[:, 0]
-        # moment @ E with E = [[cb cg, -sg, 0], [cb sg, cg, 0], [-sb, 0, 1]]
-        J[:, 3] = cb * cg * m0 + cb * sg * m1 - sb * m2
-        J[:, 4] = -sg * m0 + cg * m1
-        J[:, 5] = m2
-        return r, J
+        """(IK(q) - lengths, J(q) or None)."""
+        x, y, z, al, be, ga = (float(v) for v in q)
+        ca, sa, cb, sb = math.cos(al), math.sin(al), math.cos(be), math.sin(be)
+        cg, sg = math.cos(ga), math.sin(ga)
+        r00, r01, r02 = cg * cb, cg * sb * sa - sg * ca, cg * sb * ca + sg * sa
+        r10, r11, r12 = sg * cb, sg * sb * sa + cg * ca, sg * sb * ca - cg * sa
+        r20, r21, r22 = -sb, cb * sa, cb * ca
+        e0, e1 = cb * cg, cb * sg  # first column of E(eta) is [cb cg, cb sg, -sb]
+        residual, rows = [], []
+        for (ax, ay, az, bx, by, bz), ell_i in zip(self.legs, lengths):
+            px = r00 * bx + r01 * by + r02 * bz
+            py = r10 * bx + r11 * by + r12 * bz
+            pz = r20 * bx + r21 * by + r22 * bz
+            dx, dy, dz = px + x - ax, py + y - ay, pz + z - az
+            ell = math.sqrt(dx * dx + dy * dy + dz * dz)
+            residual.append(ell - ell_i)
+            if want_jacobian:
+                inv = 1.0 / ell
+                nx, ny, nz = dx * inv, dy * inv, dz * inv
+                m0, m1, m2 = py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx
+                rows.append((nx, ny, nz, e0 * m0 + e1 * m1 - sb * m2, cg * m1 - sg * m0, m2))
+        return np.array(residual), (np.array(rows) if want_jacobian else None)
 
 
 _SCALAR_CACHE: dict[int, tuple[np.ndarray, np.ndarray, _ScalarKinematics]] = {}
@@ -170,7 +169,7 @@ def _scalar_kinematics(geometry: PlatformGeometry) -> _ScalarKinematics:
 
 
 def _max_abs(r) -> float:
-    return float(np.max(np.abs(r)))
+    return float(np.abs(r).max())
 
 
 def forward_kinematics(geometry: PlatformGeometry, lengths, q_guess=None, tol: float = 1e-7,
@@ -184,30 +183,32 @@ def forward_kinematics(geometry: PlatformGeometry, lengths, q_guess=None, tol: f
     when the iteration cap is reached.
     """
     lengths = np.asarray(lengths, dtype=float)
-    q = (geometry.home_pose if q_guess is None else np.asarray(q_guess, dtype=float)).copy()
-    if lengths.shape != (6,) or not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
-        return FKResult(q, FKStatus.INVALID_INPUT, 0, math.inf)
-    if q.shape != (6,) or not np.all(np.isfinite(q)):
+    q = np.array(geometry.home_pose if q_guess is None else q_guess, dtype=float)
+    if lengths.shape != (6,) or not math.isfinite(lengths.sum()) or lengths.min() <= 0:
+        return FKResult(q if _finite_pose(q) else geometry.home_pose.copy(),
+                        FKStatus.INVALID_INPUT, 0, math.inf)
+    if not _finite_pose(q):
         q = geometry.home_pose.copy()
     kin = _scalar_kinematics(geometry)
     r, J = kin.residual_and_jacobian(q, lengths)
     err = _max_abs(r)
-    for iteration in range(1, max_iterations + 1):
-        if err <= tol:
-            return FKResult(q, FKStatus.CONVERGED, iteration - 1, err)
-        try:
-            step = np.linalg.solve(J, r)
-        except np.linalg.LinAlgError:
-            return FKResult(q, FKStatus.SINGULAR, iteration - 1, err)
+    iteration = 0
+    while err > tol:
+        if iteration == max_iterations:
+            return FKResult(q, FKStatus.MAX_ITERATIONS, iteration, err)
+        if J is None:
+            _, J = kin.residual_and_jacobian(q, lengths)
+        step, info = _solve(J, r)
         # A large step is the symptom of a near-singular J: only then pay for cond(J).
-        if not np.all(np.isfinite(step)) or (
+        if info != 0 or not math.isfinite(step.sum()) or (
                 _max_abs(step) > LARGE_STEP and np.linalg.cond(J) > SINGULAR_CONDITION):
-            return FKResult(q, FKStatus.SINGULAR, iteration - 1, err)
+            return FKResult(q, FKStatus.SINGULAR, iteration, err)
+        iteration += 1
         # Backtracking: halve the step until the residual decreases (at most 8 times).
         scale = 1.0
         for _ in range(8):
             q_new = q - scale * step
-            r_new, J_new = kin.residual_and_jacobian(q_new, lengths)
+            r_new, _ = kin.residual_and_jacobian(q_new, lengths, want_jacobian=False)
             err_new = _max_abs(r_new)
             if err_new < err:
                 break
@@ -216,9 +217,18 @@ def forward_kinematics(geometry: PlatformGeometry, lengths, q_guess=None, tol: f
             return FKResult(q, FKStatus.MAX_ITERATIONS, iteration, err)
         if q_new[2] <= 0.0:
             return FKResult(q, FKStatus.MIRROR, iteration, err)
-        q, r, J, err = q_new, r_new, J_new, err_new
-    status = FKStatus.CONVERGED if err <= tol else FKStatus.MAX_ITERATIONS
-    return FKResult(q, status, max_iterations, err)
+        q, r, J, err = q_new, r_new, None, err_new
+    return FKResult(q, FKStatus.CONVERGED, iteration, err)
+
+
+def _finite_pose(q) -> bool:
+    return q.shape == (6,) and math.isfinite(q.sum())
+
+
+def _solve(J, r):
+    """(J^-1 r, LAPACK info): dgesv without numpy.linalg's per-call overhead."""
+    _, _, step, info = dgesv(J, r)
+    return step, info
 
 
 @dataclass(frozen=True)

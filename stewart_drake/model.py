@@ -39,7 +39,7 @@ class BushingParameters:
     """
 
     stiffness: float = 1e7
-    damping: float = 2e3
+    damping: float = 500.0
 
     def __post_init__(self):
         require(math.isfinite(self.stiffness) and 1e3 <= self.stiffness <= 1e10,

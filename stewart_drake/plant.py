@@ -16,19 +16,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.systems.analysis import SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Adder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 
-from .end_stops import CylinderEndStops, EndStopConfig
+from .end_stops import EndStopConfig, EndStopLaw
+from .force_elements import SumOfLaws, build_leg_force_element, build_zero_force_element
 from .errors import ConfigurationError, require
-from .friction import CylinderFriction, FrictionConfig
+from .friction import FrictionConfig, LuGreFriction
 from .geometry import PlatformGeometry
 from .kinematics import euler_rate_matrix, inverse_kinematics, rotation_matrix
 from .model import (CLOSURES, MODEL_NAME, REPO_MODEL_PATH, BushingParameters,
@@ -41,17 +41,23 @@ class PlantConfig:
 
     closure: str = "bushing"  # "bushing" (continuous) or "ball_constraint" (discrete SAP)
     bushing_stiffness: float = 1e7  # N/m
-    bushing_damping: float = 2e3  # N s/m
+    bushing_damping: float = 500.0  # N s/m
     discrete_time_step: float = 1e-3  # s, ball_constraint only
     model_file: str = ""  # empty: the model generated from the geometry
     friction: FrictionConfig = field(default_factory=FrictionConfig)
     end_stops: EndStopConfig = field(default_factory=EndStopConfig)
 
     def __post_init__(self):
-        require(self.closure in CLOSURES, "plant.closure", self.closure, f"one of {CLOSURES}")
-        require(1e-5 <= self.discrete_time_step <= 1e-2, "plant.discrete_time_step",
+        self.validate()
+
+    def validate(self, prefix: str = "plant") -> None:
+        require(self.closure in CLOSURES, f"{prefix}.closure", self.closure,
+                f"one of {CLOSURES}")
+        require(1e-5 <= self.discrete_time_step <= 1e-2, f"{prefix}.discrete_time_step",
                 self.discrete_time_step, "[1e-5, 1e-2] s")
         self.bushing  # validates the bushing parameters
+        self.friction.validate(f"{prefix}.friction")
+        self.end_stops.validate(f"{prefix}.end_stops")
 
     @property
     def bushing(self) -> BushingParameters:
@@ -62,18 +68,29 @@ class PlantConfig:
         return 0.0 if self.closure == "bushing" else self.discrete_time_step
 
 
-def default_simulator_config(config: PlantConfig = PlantConfig()) -> SimulatorConfig:
-    """Integrator settings chosen by measurement (see benchmarks/plant_benchmark.py).
+#: Fixed step of the default integrator: 8 steps per 3 ms sample, 0.375 ms. The bushings'
+#: stiffest mode (legs swinging laterally against k = 1e7 N/m, about 4300 rad/s) bounds a
+#: semi-explicit Euler step at 2 / 4300 = 0.46 ms.
+DEFAULT_STEP = 0.003 / 8
 
-    The bushing plant is stiff (k = 1e7 N/m against a few kg), so it takes the implicit
-    ``radau3`` at accuracy 1e-3; the discrete SAP plant has no continuous state.
+
+def default_simulator_config(config: PlantConfig = None) -> SimulatorConfig:
+    """Integrator settings chosen by measurement (benchmarks/plant_benchmark.py).
+
+    Bushing plant: fixed-step ``semi_explicit_euler`` at 0.375 ms, one derivative
+    evaluation per step; against ``radau3`` at accuracy 1e-6 it moves the plate by less
+    than 1 um on the paper's commands and runs several times faster than ``radau3`` at
+    1e-3 (whose finite-difference Jacobians cost 56 evaluations each). The discrete SAP
+    plant has no continuous state to integrate.
     """
+    config = PlantConfig() if config is None else config
     if config.closure == "bushing":
-        return SimulatorConfig(integration_scheme="radau3", accuracy=1e-3,
-                               max_step_size=0.003, use_error_control=True,
+        return SimulatorConfig(integration_scheme="semi_explicit_euler",
+                               max_step_size=DEFAULT_STEP, use_error_control=False,
                                target_realtime_rate=0.0, publish_every_time_step=False)
     return SimulatorConfig(integration_scheme="runge_kutta2", max_step_size=0.003,
-                           target_realtime_rate=0.0, publish_every_time_step=False)
+                           use_error_control=False, target_realtime_rate=0.0,
+                           publish_every_time_step=False)
 
 
 def _leg_angles_and_rates(R0, d, ddot):
@@ -92,13 +109,34 @@ def _leg_angles_and_rates(R0, d, ddot):
     return (t0, t1), (t0dot, t1dot), length, ldot
 
 
+def _quaternion_to_rotation(w, x, y, z) -> np.ndarray:
+    n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w * n, x * n, y * n, z * n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def rotation_to_rpy(R) -> np.ndarray:
+    """[roll, pitch, yaw] of R = Rz(yaw) Ry(pitch) Rx(roll) (Drake's RollPitchYaw)."""
+    return np.array([math.atan2(R[2, 1], R[2, 2]),
+                     math.asin(max(-1.0, min(1.0, -R[2, 0]))),
+                     math.atan2(R[1, 0], R[0, 0])])
+
+
+#: PlatformTruth's outputs, in the order of its cached vector.
+TRUTH_OUTPUTS = ("task_pose", "task_velocity", "leg_lengths", "leg_velocities", "closure_gap")
+
+
 class PlatformTruth(LeafSystem):
     """Ground truth read off the plant state (for sensors, logging and validation).
 
     Input ``plant_state``. Outputs ``task_pose`` q (6), ``task_velocity`` qdot (6, Euler
     rates, SPEC 1), ``leg_lengths`` (6, the cylinders' lengths: prismatic coordinate +
     home length), ``leg_velocities`` (6) and ``closure_gap`` (6, m: distance between each
-    rod tip and its plate anchor, the bushing stretch).
+    rod tip and its plate anchor, the bushing stretch). All five come from one cached
+    evaluation per state.
     """
 
     def __init__(self, platform):
@@ -106,64 +144,49 @@ class PlatformTruth(LeafSystem):
         self._g = platform.geometry
         self._R0 = leg_home_rotations(platform.geometry)
         nq = platform.plant.num_positions()
-        self._nq = nq
         self._iq_plate = platform.plate_position_start
         self._iv_plate = nq + platform.plate_velocity_start
         self._iq_leg = np.asarray(platform.leg_position_indices)
         self._iv_leg = nq + np.asarray(platform.leg_velocity_indices)
         self._iq_u = np.asarray(platform.universal_position_indices)
         self.DeclareVectorInputPort("plant_state", nq + platform.plant.num_velocities())
-        deps = {self.all_input_ports_ticket()}
-        self.DeclareVectorOutputPort("task_pose", 6, self._calc_pose, deps)
-        self.DeclareVectorOutputPort("task_velocity", 6, self._calc_velocity, deps)
-        self.DeclareVectorOutputPort("leg_lengths", 6, self._calc_lengths, deps)
-        self.DeclareVectorOutputPort("leg_velocities", 6, self._calc_leg_velocities, deps)
-        self.DeclareVectorOutputPort("closure_gap", 6, self._calc_gap, deps)
+        self._cache = self.DeclareCacheEntry(
+            "truth", ValueProducer(allocate=AbstractValue.Make(np.zeros(30)).Clone,
+                                   calc=self._calc_all),
+            prerequisites_of_calc={self.all_input_ports_ticket()})
+        for k, name in enumerate(TRUTH_OUTPUTS):
+            self.DeclareVectorOutputPort(
+                name, 6, lambda context, output, k=k: output.SetFromVector(
+                    self._cache.Eval(context)[6 * k:6 * k + 6]),
+                prerequisites_of_calc={self._cache.ticket()})
 
-    def _x(self, context):
-        return self.get_input_port(0).Eval(context)
+    def _calc_all(self, context, value):
+        value.set_value(self.evaluate(self.get_input_port(0).Eval(context)))
 
-    def _plate(self, x):
-        quat = x[self._iq_plate:self._iq_plate + 4]
-        p = x[self._iq_plate + 4:self._iq_plate + 7]
-        return quat / np.linalg.norm(quat), p
+    def evaluate(self, x) -> np.ndarray:
+        """The five outputs (30,) for a plant state vector ``x``."""
+        i = self._iq_plate
+        R = _quaternion_to_rotation(*x[i:i + 4])
+        p = x[i + 4:i + 7]
+        eta = rotation_to_rpy(R)
+        j = self._iv_plate
+        eta_dot = np.linalg.solve(euler_rate_matrix(eta), x[j:j + 3])
+        anchors = p + self._g.top_points @ R.T
+        gap = np.linalg.norm(self.rod_tips(x) - anchors, axis=1)
+        return np.concatenate([p, eta, x[j + 3:j + 6], eta_dot,
+                               x[self._iq_leg] + self._g.home_length, x[self._iv_leg], gap])
 
-    def task_pose_from_state(self, x):
-        quat, p = self._plate(x)
-        return np.concatenate([p, RollPitchYaw(Quaternion(quat)).vector()])
-
-    def _calc_pose(self, context, output):
-        output.SetFromVector(self.task_pose_from_state(self._x(context)))
-
-    def _calc_velocity(self, context, output):
-        x = self._x(context)
-        eta = self.task_pose_from_state(x)[3:]
-        w = x[self._iv_plate:self._iv_plate + 3]
-        v = x[self._iv_plate + 3:self._iv_plate + 6]
-        output.SetFromVector(np.concatenate([v, np.linalg.solve(euler_rate_matrix(eta), w)]))
-
-    def _calc_lengths(self, context, output):
-        output.SetFromVector(self._x(context)[self._iq_leg] + self._g.home_length)
-
-    def _calc_leg_velocities(self, context, output):
-        output.SetFromVector(self._x(context)[self._iv_leg])
+    def task_pose_from_state(self, x) -> np.ndarray:
+        i = self._iq_plate
+        return np.concatenate([x[i + 4:i + 7],
+                               rotation_to_rpy(_quaternion_to_rotation(*x[i:i + 4]))])
 
     def rod_tips(self, x) -> np.ndarray:
         """Rod tip positions in L (6x3) from the legs' joint coordinates."""
-        tips = np.empty((6, 3))
-        a = self._g.base_points
-        for i in range(6):
-            t0, t1 = x[self._iq_u[i]], x[self._iq_u[i] + 1]
-            u = np.array([math.sin(t1), -math.sin(t0) * math.cos(t1),
-                          math.cos(t0) * math.cos(t1)])
-            tips[i] = a[i] + (x[self._iq_leg[i]] + self._g.home_length) * (self._R0[i] @ u)
-        return tips
-
-    def _calc_gap(self, context, output):
-        x = self._x(context)
-        q = self.task_pose_from_state(x)
-        anchors = q[:3] + self._g.top_points @ rotation_matrix(q[3:]).T
-        output.SetFromVector(np.linalg.norm(self.rod_tips(x) - anchors, axis=1))
+        t0, t1 = x[self._iq_u], x[self._iq_u + 1]
+        u = np.column_stack([np.sin(t1), -np.sin(t0) * np.cos(t1), np.cos(t0) * np.cos(t1)])
+        lengths = x[self._iq_leg] + self._g.home_length
+        return self._g.base_points + lengths[:, None] * np.einsum("ijk,ik->ij", self._R0, u)
 
 
 @dataclass
@@ -175,8 +198,7 @@ class StewartPlatform:
     plant: object
     scene_graph: object
     truth: PlatformTruth = None
-    friction: CylinderFriction = None
-    end_stops: CylinderEndStops = None
+    cylinder_forces: object = None  # friction + end stops, see cylinder_force_element
     universal_joints: list = field(default_factory=list)
     prismatic_joints: list = field(default_factory=list)
     model_source: str = ""
@@ -349,17 +371,29 @@ def add_stewart_platform(builder: DiagramBuilder, geometry: PlatformGeometry = N
     nq, nv = plant.num_positions(), plant.num_velocities()
     platform.truth = builder.AddNamedSystem("truth", PlatformTruth(platform))
     builder.Connect(plant.get_state_output_port(), platform.truth.get_input_port(0))
-    platform.friction = builder.AddNamedSystem("friction", CylinderFriction(
-        config.friction, platform.leg_velocity_indices, nq, nv))
-    platform.end_stops = builder.AddNamedSystem("end_stops", CylinderEndStops(
-        config.end_stops, geometry.stroke, platform.leg_position_indices,
-        platform.leg_velocity_indices, nq, nv, length_offset=geometry.home_length))
-    adder = builder.AddNamedSystem("cylinder_forces_sum", Adder(2, nv))
-    for i, element in enumerate((platform.friction, platform.end_stops)):
-        builder.Connect(plant.get_state_output_port(), element.get_input_port(0))
-        builder.Connect(element.get_output_port(0), adder.get_input_port(i))
-    builder.Connect(adder.get_output_port(0), plant.get_applied_generalized_force_input_port())
+    platform.cylinder_forces = builder.AddSystem(cylinder_force_element(platform))
+    builder.Connect(plant.get_state_output_port(), platform.cylinder_forces.get_input_port(0))
+    builder.Connect(platform.cylinder_forces.get_output_port(0),
+                    plant.get_applied_generalized_force_input_port())
     return platform
+
+
+def cylinder_force_element(platform):
+    """Friction (LuGre) and end stops of the six cylinders in ONE C++ force element, so
+    the plant's derivative evaluations run no Python (see :mod:`.force_elements`)."""
+    config, g = platform.config, platform.geometry
+    laws = []
+    if config.friction.enabled and np.any(config.friction.coulomb_array > 0):
+        laws.append(LuGreFriction(config.friction))
+    if config.end_stops.enabled:
+        laws.append(EndStopLaw(config.end_stops, g.stroke))
+    nq, nv = platform.plant.num_positions(), platform.plant.num_velocities()
+    if not laws:
+        return build_zero_force_element("cylinder_forces", nq, nv)
+    return build_leg_force_element("cylinder_forces", SumOfLaws(laws),
+                                   platform.leg_position_indices,
+                                   platform.leg_velocity_indices, nq, nv,
+                                   length_offset=g.home_length)
 
 
 def _check_model_against_geometry(platform: StewartPlatform) -> None:

@@ -1,0 +1,135 @@
+"""The whole loop as one Drake diagram (paper Sec. 4): plant -> length sensor -> estimator
+-> controller -> cylinder forces, with the command source, a rate gyro for validation, and
+``LogVectorOutput`` loggers on every signal worth plotting.
+
+``build_closed_loop(scenario)`` assembles it; ``ClosedLoop.initialize(context)`` puts the
+plant at the command's initial pose in static balance and every stage at rest there.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from .commands import TaskSpaceCommand, trajectory
+from .controllers import make_controller
+from .estimator import PoseEstimator
+from .kinematics import inverse_kinematics
+from .plant import StewartPlatform, add_stewart_platform
+from .scenarios import Scenario
+from .sensors import LengthSensor, RateGyro
+
+#: Logged signals: name -> (system attribute, output port name).
+LOGGED = {
+    "reference": ("command", "reference"),
+    "pose": ("truth", "task_pose"),
+    "velocity": ("truth", "task_velocity"),
+    "leg_lengths": ("truth", "leg_lengths"),
+    "closure_gap": ("truth", "closure_gap"),
+    "measured_lengths": ("sensor", "measured_lengths"),
+    "gyro": ("gyro", "angular_velocity"),
+    "lengths_hat": ("estimator", "lengths_hat"),
+    "length_rates_hat": ("estimator", "length_rates_hat"),
+    "q_hat": ("estimator", "q_hat"),
+    "qdot_hat": ("estimator", "qdot_hat"),
+    "fk_status": ("estimator", "fk_status"),
+    "force": ("controller", "force"),
+    "saturated": ("controller", "saturated"),
+    "sliding_variable": ("controller", "sliding_variable"),
+    "w2_norm": ("controller", "w2_norm"),
+}
+
+
+@dataclass
+class ClosedLoop:
+    """The built diagram and handles to its parts."""
+
+    scenario: Scenario
+    diagram: object
+    platform: StewartPlatform
+    command: TaskSpaceCommand
+    sensor: LengthSensor
+    gyro: RateGyro
+    estimator: PoseEstimator
+    controller: object
+    trajectory: object
+    loggers: dict = field(default_factory=dict)
+    visualizer: object = None
+
+    @property
+    def truth(self):
+        return self.platform.truth
+
+    def initial_pose(self) -> np.ndarray:
+        return self.trajectory.evaluate(0.0)[0]
+
+    def initialize(self, root_context) -> None:
+        """Plant at the command's pose at t = 0 (in static balance when it starts at rest),
+        the sensor holding its lengths and the estimator at rest there."""
+        q0, qdot0, _ = self.trajectory.evaluate(0.0)
+        plant_context = self.platform.plant.GetMyMutableContextFromRoot(root_context)
+        if self.platform.config.closure == "bushing" and not np.any(qdot0):
+            self.platform.static_balance(plant_context, q0)
+        else:
+            self.platform.set_task_state(plant_context, q0, qdot0)
+        self.sensor.set_initial_lengths(self.sensor.GetMyMutableContextFromRoot(root_context),
+                                        inverse_kinematics(self.scenario.geometry, q0))
+        self.estimator.set_initial_pose(
+            self.estimator.GetMyMutableContextFromRoot(root_context), q0)
+
+    def logs(self, root_context) -> dict[str, np.ndarray]:
+        """Every logged signal as an array (samples x size), plus ``time``."""
+        out = {}
+        for name, logger in self.loggers.items():
+            log = logger.FindLog(root_context)
+            out["time"] = log.sample_times().copy()
+            out[name] = log.data().T.copy()
+        return out
+
+
+def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
+    """Assemble the diagram of ``scenario`` (validated first). ``meshcat``: a
+    ``pydrake.geometry.Meshcat`` to draw the platform in (illustration geometry)."""
+    scenario.validate()
+    g = scenario.geometry
+    builder = DiagramBuilder()
+    platform = add_stewart_platform(builder, g, scenario.plant)
+    traj = trajectory(scenario.command, g)
+    q0 = traj.evaluate(0.0)[0]
+    command = builder.AddNamedSystem("command", TaskSpaceCommand(traj))
+    sensor = builder.AddNamedSystem("length_sensor", LengthSensor(
+        scenario.length_sensor, inverse_kinematics(g, q0)))
+    gyro = builder.AddNamedSystem("rate_gyro", RateGyro(scenario.rate_gyro))
+    estimator = builder.AddNamedSystem("estimator", PoseEstimator(
+        g, scenario.estimator, initial_pose=q0))
+    controller = builder.AddSystem(make_controller(scenario.controller, g))
+    truth = platform.truth
+    builder.Connect(truth.GetOutputPort("leg_lengths"), sensor.GetInputPort("true_lengths"))
+    builder.Connect(truth.GetOutputPort("task_pose"), gyro.GetInputPort("task_pose"))
+    builder.Connect(truth.GetOutputPort("task_velocity"), gyro.GetInputPort("task_velocity"))
+    builder.Connect(sensor.GetOutputPort("measured_lengths"),
+                    estimator.GetInputPort("measured_lengths"))
+    for port in ("q_hat", "qdot_hat", "lengths_hat", "length_rates_hat"):
+        if controller.HasInputPort(port):
+            builder.Connect(estimator.GetOutputPort(port), controller.GetInputPort(port))
+    builder.Connect(command.GetOutputPort("reference"), controller.GetInputPort("reference"))
+    builder.Connect(controller.GetOutputPort("force"), platform.force_input)
+    parts = dict(command=command, truth=truth, sensor=sensor, gyro=gyro, estimator=estimator,
+                 controller=controller)
+    loggers = {}
+    for name, (part, port) in LOGGED.items():
+        logger = LogVectorOutput(parts[part].GetOutputPort(port), builder,
+                                 scenario.logging.period)
+        logger.set_name(f"log_{name}")
+        loggers[name] = logger
+    visualizer = None
+    if meshcat is not None:
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, platform.scene_graph, meshcat,
+            MeshcatVisualizerParams(role=Role.kIllustration))
+    diagram = builder.Build()
+    diagram.set_name(f"stewart_closed_loop_{scenario.controller.kind}")
+    return ClosedLoop(scenario, diagram, platform, command, sensor, gyro, estimator,
+                      controller, traj, loggers, visualizer)
