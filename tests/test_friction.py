@@ -65,8 +65,9 @@ def test_rod_pushed_below_coulomb_stays_stuck_even_after_a_step():
     position, speed = simulate_rods(config, 0.8 * np.asarray(config.coulomb) * sign, 1.0)
     # Without dry friction the same push would move each rod by tens of millimetres.
     assert np.all(np.abs(speed) < 1e-5)
-    # What moves is the presliding of the bristles (F / sigma0) and a little LuGre drift.
-    assert np.all(np.abs(position) < 2 * config.breakaway_array / config.bristle_stiffness)
+    # What moves is the bristles' presliding (F / sigma0, overshooting on the step) and a
+    # little LuGre drift: a fraction of a millimetre.
+    assert np.all(np.abs(position) < 5e-4)
 
 
 def test_breakaway_under_a_slow_ramp_lies_between_coulomb_and_stribeck_peak():
