@@ -80,12 +80,21 @@ class ClosedLoop:
             self.estimator.GetMyMutableContextFromRoot(root_context), q0)
 
     def logs(self, root_context) -> dict[str, np.ndarray]:
-        """Every logged signal as an array (samples x size), plus ``time``."""
+        """Every logged signal as an array (samples x size), plus ``time``, aligned so that
+        row k is the value in effect at ``time[k]``.
+
+        Drake publishes a time's loggers before its discrete updates, so a sampled stage's
+        log at t_k holds what it output during [t_{k-1}, t_k); those signals are moved one
+        row earlier (their last row repeats). The plant's truth is continuous and exact.
+        """
         out = {}
         for name, logger in self.loggers.items():
             log = logger.FindLog(root_context)
             out["time"] = log.sample_times().copy()
-            out[name] = log.data().T.copy()
+            data = log.data().T.copy()
+            if LOGGED[name][0] != "truth" and len(data) > 1:
+                data = np.vstack([data[1:], data[-1:]])
+            out[name] = data
         return out
 
 

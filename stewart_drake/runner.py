@@ -1,0 +1,145 @@
+"""Run a scenario: build the closed loop, simulate it with Drake's Simulator, and keep the
+results even when the run fails midway.
+
+``run_scenario(scenario, out_dir)`` writes, atomically (a temporary folder renamed into
+place), ``logs.npz`` (every logged signal, aligned in time), ``summary.json`` (metrics,
+run status, wall time) and ``scenario.yaml`` (the scenario as run).
+"""
+
+import json
+import math
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import EventStatus
+
+from .closed_loop import ClosedLoop, build_closed_loop
+from .metrics import summarize
+from .scenarios import Scenario, dump_scenario
+
+#: The run is stopped as diverged past these tracking errors (m, rad) or on a NaN.
+DIVERGENCE_LIMITS = np.array([0.05, 0.05, 0.05, 0.35, 0.35, 0.35])
+PROGRESS_INTERVAL = 0.1  # s of simulated time between progress callbacks
+
+
+@dataclass
+class RunResult:
+    """What a run produced. ``status``: ``completed``, ``diverged`` or ``failed``."""
+
+    scenario: Scenario
+    status: str
+    message: str
+    logs: dict
+    summary: dict
+    wall_time: float
+    simulated_time: float
+    out_dir: Path | None = None
+    loop: ClosedLoop | None = field(default=None, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "completed"
+
+
+def _divergence_monitor(loop: ClosedLoop):
+    plant, truth = loop.platform.plant, loop.platform.truth
+
+    def monitor(root_context):
+        x = plant.GetOutputPort("state").Eval(plant.GetMyContextFromRoot(root_context))
+        if not np.all(np.isfinite(x)):
+            return EventStatus.Failed(plant, "the plant state became NaN")
+        pose = truth.task_pose_from_state(x)
+        error = np.abs(pose - loop.trajectory.evaluate(root_context.get_time())[0])
+        if np.any(error > DIVERGENCE_LIMITS):
+            axis = int(np.argmax(error / DIVERGENCE_LIMITS))
+            return EventStatus.Failed(plant, f"tracking error on axis {axis} reached "
+                                             f"{error[axis]:.4g} (limit {DIVERGENCE_LIMITS[axis]})")
+        return EventStatus.Succeeded()
+
+    return monitor
+
+
+def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
+                 html_replay: bool | None = None) -> RunResult:
+    """Simulate ``scenario`` (validated first: a ConfigurationError leaves nothing written).
+
+    ``progress(t, duration)`` is called every 0.1 s of simulated time. ``meshcat`` shows
+    the run live; ``html_replay`` (default: ``scenario.logging.save_html_replay``) also
+    records it and writes ``replay.html`` into ``out_dir``.
+    """
+    loop = build_closed_loop(scenario, meshcat=meshcat)
+    html_replay = scenario.logging.save_html_replay if html_replay is None else html_replay
+    if html_replay and loop.visualizer is None:
+        from pydrake.geometry import StartMeshcat
+        meshcat = StartMeshcat()
+        loop = build_closed_loop(scenario, meshcat=meshcat)
+    simulator = Simulator(loop.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    loop.initialize(context)
+    simulator.set_monitor(_divergence_monitor(loop))
+    if html_replay:
+        loop.visualizer.StartRecording(False)
+    status, message = "completed", ""
+    start = time.perf_counter()
+    try:
+        simulator.Initialize()
+        t = 0.0
+        while t < scenario.duration:
+            t = min(scenario.duration, t + PROGRESS_INTERVAL)
+            simulator.AdvanceTo(t)
+            if progress is not None:
+                progress(t, scenario.duration)
+    except RuntimeError as error:
+        text = " ".join(str(error).split())
+        status = "diverged" if "monitor" in text or "NaN" in text else "failed"
+        message = text
+    wall = time.perf_counter() - start
+    logs = loop.logs(context)
+    summary = summarize(logs, loop.trajectory, scenario.geometry,
+                        scenario.logging.metrics_start)
+    summary.update(status=status, message=message, controller=scenario.controller.kind,
+                   scenario=scenario.name, simulated_time_s=float(context.get_time()),
+                   wall_time_s=wall,
+                   realtime_factor=float(context.get_time() / wall) if wall > 0 else math.nan)
+    result = RunResult(scenario, status, message, logs, summary, wall, context.get_time(),
+                       loop=loop)
+    replay = None
+    if html_replay:
+        loop.visualizer.StopRecording()
+        loop.visualizer.PublishRecording()
+        replay = meshcat.StaticHtml()
+    if out_dir is not None:
+        result.out_dir = save_results(result, out_dir, replay)
+    return result
+
+
+def save_results(result: RunResult, out_dir, replay_html: str | None = None) -> Path:
+    """Write ``logs.npz``, ``summary.json``, ``scenario.yaml`` (and ``replay.html``) into
+    ``out_dir`` atomically: a reader sees the old folder or the new one, never a part."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        np.savez_compressed(tmp / "logs.npz", **result.logs)
+        (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+        (tmp / "scenario.yaml").write_text(dump_scenario(result.scenario))
+        if replay_html is not None:
+            (tmp / "replay.html").write_text(replay_html)
+        if out_dir.exists():
+            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
+            os.replace(out_dir, old)
+            os.replace(tmp, out_dir)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir
