@@ -125,6 +125,14 @@ def rotation_to_rpy(R) -> np.ndarray:
                      math.atan2(R[1, 0], R[0, 0])])
 
 
+def _euler_rates(eta, omega) -> np.ndarray:
+    """E(eta)^-1 omega_L in closed form (SPEC 1; singular only at pitch = +/-90 deg)."""
+    cb, sb = math.cos(eta[1]), math.sin(eta[1])
+    cg, sg = math.cos(eta[2]), math.sin(eta[2])
+    roll_rate = (cg * omega[0] + sg * omega[1]) / cb
+    return np.array([roll_rate, cg * omega[1] - sg * omega[0], omega[2] + sb * roll_rate])
+
+
 #: PlatformTruth's outputs, in the order of its cached vector.
 TRUTH_OUTPUTS = ("task_pose", "task_velocity", "leg_lengths", "leg_velocities", "closure_gap")
 
@@ -165,15 +173,13 @@ class PlatformTruth(LeafSystem):
 
     def evaluate(self, x) -> np.ndarray:
         """The five outputs (30,) for a plant state vector ``x``."""
-        i = self._iq_plate
+        i, j = self._iq_plate, self._iv_plate
         R = _quaternion_to_rotation(*x[i:i + 4])
         p = x[i + 4:i + 7]
         eta = rotation_to_rpy(R)
-        j = self._iv_plate
-        eta_dot = np.linalg.solve(euler_rate_matrix(eta), x[j:j + 3])
         anchors = p + self._g.top_points @ R.T
-        gap = np.linalg.norm(self.rod_tips(x) - anchors, axis=1)
-        return np.concatenate([p, eta, x[j + 3:j + 6], eta_dot,
+        gap = np.sqrt(((self.rod_tips(x) - anchors) ** 2).sum(axis=1))
+        return np.concatenate([p, eta, x[j + 3:j + 6], _euler_rates(eta, x[j:j + 3]),
                                x[self._iq_leg] + self._g.home_length, x[self._iv_leg], gap])
 
     def task_pose_from_state(self, x) -> np.ndarray:
@@ -182,11 +188,14 @@ class PlatformTruth(LeafSystem):
                                rotation_to_rpy(_quaternion_to_rotation(*x[i:i + 4]))])
 
     def rod_tips(self, x) -> np.ndarray:
-        """Rod tip positions in L (6x3) from the legs' joint coordinates."""
+        """Rod tip positions in L (6x3) from the legs' joint coordinates:
+        a_i + l_i R_F0 [sin t1, -sin t0 cos t1, cos t0 cos t1] (see _leg_angles_and_rates)."""
         t0, t1 = x[self._iq_u], x[self._iq_u + 1]
-        u = np.column_stack([np.sin(t1), -np.sin(t0) * np.cos(t1), np.cos(t0) * np.cos(t1)])
+        c1 = np.cos(t1)
         lengths = x[self._iq_leg] + self._g.home_length
-        return self._g.base_points + lengths[:, None] * np.einsum("ijk,ik->ij", self._R0, u)
+        u = (self._R0[:, :, 0] * np.sin(t1)[:, None] - self._R0[:, :, 1] * (np.sin(t0) * c1)[
+            :, None] + self._R0[:, :, 2] * (np.cos(t0) * c1)[:, None])
+        return self._g.base_points + lengths[:, None] * u
 
 
 @dataclass
