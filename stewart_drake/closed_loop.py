@@ -9,7 +9,6 @@ plant at the command's initial pose in static balance and every stage at rest th
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -20,6 +19,7 @@ from .kinematics import inverse_kinematics
 from .plant import StewartPlatform, add_stewart_platform
 from .scenarios import Scenario
 from .sensors import LengthSensor, RateGyro
+from .visualization import add_visualizer
 
 #: Logged signals: name -> (system attribute, output port name).
 LOGGED = {
@@ -56,7 +56,8 @@ class ClosedLoop:
     controller: object
     trajectory: object
     loggers: dict = field(default_factory=dict)
-    visualizer: object = None
+    visualizer: object = None  # MeshcatVisualizer, when built with a Meshcat
+    meshcat: object = None
 
     @property
     def truth(self):
@@ -100,7 +101,8 @@ class ClosedLoop:
 
 def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
     """Assemble the diagram of ``scenario`` (validated first). ``meshcat``: a
-    ``pydrake.geometry.Meshcat`` to draw the platform in (illustration geometry)."""
+    ``pydrake.geometry.Meshcat`` to draw the platform in (illustration geometry, at
+    :data:`.visualization.REPLAY_FPS`; see :func:`.visualization.add_visualizer`)."""
     scenario.validate()
     g = scenario.geometry
     builder = DiagramBuilder()
@@ -135,10 +137,8 @@ def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
         loggers[name] = logger
     visualizer = None
     if meshcat is not None:
-        visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, platform.scene_graph, meshcat,
-            MeshcatVisualizerParams(role=Role.kIllustration))
+        visualizer = add_visualizer(builder, platform.scene_graph, meshcat)
     diagram = builder.Build()
     diagram.set_name(f"stewart_closed_loop_{scenario.controller.kind}")
     return ClosedLoop(scenario, diagram, platform, command, sensor, gyro, estimator,
-                      controller, traj, loggers, visualizer)
+                      controller, traj, loggers, visualizer, meshcat)

@@ -22,6 +22,7 @@ from pydrake.systems.framework import EventStatus
 from .closed_loop import ClosedLoop, build_closed_loop
 from .metrics import summarize
 from .scenarios import Scenario, dump_scenario
+from .visualization import finish_recording, start_meshcat, start_recording
 
 #: The run is stopped as diverged past these tracking errors (m, rad) or on a NaN.
 DIVERGENCE_LIMITS = np.array([0.05, 0.05, 0.05, 0.35, 0.35, 0.35])
@@ -47,19 +48,25 @@ class RunResult:
         return self.status == "completed"
 
 
-def _divergence_monitor(loop: ClosedLoop):
+def _divergence_monitor(loop: ClosedLoop, tripped: list):
+    """A Simulator monitor that stops the run on a NaN state or a tracking error past
+    DIVERGENCE_LIMITS; it appends its reason to ``tripped`` so the run is marked diverged."""
     plant, truth = loop.platform.plant, loop.platform.truth
+
+    def fail(reason: str):
+        tripped.append(reason)
+        return EventStatus.Failed(plant, reason)
 
     def monitor(root_context):
         x = plant.GetOutputPort("state").Eval(plant.GetMyContextFromRoot(root_context))
         if not np.all(np.isfinite(x)):
-            return EventStatus.Failed(plant, "the plant state became NaN")
+            return fail("the plant state became NaN")
         pose = truth.task_pose_from_state(x)
         error = np.abs(pose - loop.trajectory.evaluate(root_context.get_time())[0])
         if np.any(error > DIVERGENCE_LIMITS):
             axis = int(np.argmax(error / DIVERGENCE_LIMITS))
-            return EventStatus.Failed(plant, f"tracking error on axis {axis} reached "
-                                             f"{error[axis]:.4g} (limit {DIVERGENCE_LIMITS[axis]})")
+            return fail(f"tracking error on axis {axis} reached "
+                        f"{error[axis]:.4g} (limit {DIVERGENCE_LIMITS[axis]})")
         return EventStatus.Succeeded()
 
     return monitor
@@ -73,19 +80,20 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
     the run live; ``html_replay`` (default: ``scenario.logging.save_html_replay``) also
     records it and writes ``replay.html`` into ``out_dir``.
     """
-    loop = build_closed_loop(scenario, meshcat=meshcat)
     html_replay = scenario.logging.save_html_replay if html_replay is None else html_replay
-    if html_replay and loop.visualizer is None:
-        from pydrake.geometry import StartMeshcat
-        meshcat = StartMeshcat()
-        loop = build_closed_loop(scenario, meshcat=meshcat)
+    live = meshcat is not None
+    if html_replay and not live:
+        scenario.validate()  # a bad scenario starts no server
+        meshcat = start_meshcat(verbose=False)
+    loop = build_closed_loop(scenario, meshcat=meshcat)
     simulator = Simulator(loop.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
     loop.initialize(context)
-    simulator.set_monitor(_divergence_monitor(loop))
+    tripped = []
+    simulator.set_monitor(_divergence_monitor(loop, tripped))
     if html_replay:
-        loop.visualizer.StartRecording(False)
+        start_recording(loop.visualizer, live=live)
     status, message = "completed", ""
     start = time.perf_counter()
     try:
@@ -98,8 +106,8 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
                 progress(t, scenario.duration)
     except RuntimeError as error:
         text = " ".join(str(error).split())
-        status = "diverged" if "monitor" in text or "NaN" in text else "failed"
-        message = text
+        status = "diverged" if tripped or "NaN" in text else "failed"
+        message = f"diverged at t = {context.get_time():.4g} s: {tripped[0]}" if tripped else text
     wall = time.perf_counter() - start
     logs = loop.logs(context)
     summary = summarize(logs, loop.trajectory, scenario.geometry,
@@ -110,11 +118,7 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
                    realtime_factor=float(context.get_time() / wall) if wall > 0 else math.nan)
     result = RunResult(scenario, status, message, logs, summary, wall, context.get_time(),
                        loop=loop)
-    replay = None
-    if html_replay:
-        loop.visualizer.StopRecording()
-        loop.visualizer.PublishRecording()
-        replay = meshcat.StaticHtml()
+    replay = finish_recording(loop.visualizer, meshcat) if html_replay else None
     if out_dir is not None:
         result.out_dir = save_results(result, out_dir, replay)
     return result

@@ -5,10 +5,13 @@ A scenario file only lists what differs from the defaults (the paper's platform,
 estimator and RNTC gains); ``diagrams/*.yaml`` holds one per paper experiment.
 """
 
+import dataclasses
 import math
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -91,24 +94,104 @@ def _integration_schemes():
 def load_scenario(path=None, text: str | None = None) -> Scenario:
     """Load and validate a scenario file (or YAML ``text``); missing keys keep defaults.
 
-    A missing file, an unknown key, a wrong type or a value out of range raises
-    :class:`ConfigurationError` with one line that names it.
+    A missing file, a YAML syntax error, an unknown key, a wrong type or a value out of
+    range raises :class:`ConfigurationError` with one line that names it (the dotted key,
+    e.g. ``controller.robust.r0``, for unknown keys and wrong types).
     """
+    where = "scenario"
     if path is not None:
         path = Path(path)
+        where = f"scenario file {str(path)!r}"
         if not path.is_file():
-            raise ConfigurationError(f"scenario file {str(path)!r} is invalid: no such file")
-        text = path.read_text()
+            raise ConfigurationError(f"{where} is invalid: no such file")
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as error:
+            raise ConfigurationError(f"{where} is invalid: cannot be read ({error})") from None
     try:
-        scenario = yaml_load_typed(schema=Scenario, data=text or "{}", defaults=Scenario())
+        scenario = _load_typed(text or "{}")
     except ConfigurationError:
         raise
-    except (RuntimeError, ValueError, TypeError, AssertionError) as error:
-        where = f"scenario file {str(path)!r}" if path is not None else "scenario"
-        message = " ".join(str(error).split())
-        raise ConfigurationError(f"{where} is invalid: {message}") from None
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise ConfigurationError(f"{where} is invalid: YAML syntax error{at}: {problem}") \
+            from None
+    except (RuntimeError, ValueError, TypeError, AssertionError, AttributeError) as error:
+        raise ConfigurationError(f"{where} is invalid: {_explain(text, error)}") from None
     scenario.validate()
     return scenario
+
+
+def _load_typed(text: str) -> Scenario:
+    return yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
+
+
+def _one_line(error: Exception) -> str:
+    return " ".join(str(error).split()) or type(error).__name__
+
+
+def _explain(text: str, error: Exception) -> str:
+    """Drake's message for a refused scenario, prefixed with the key it is about.
+
+    Drake names unknown keys but not their parents, and a wrong type only by its value
+    ("could not convert string to float: 'abc'"); so each entry of the document is loaded
+    alone, at its place in an otherwise empty scenario, until the one Drake refuses is found.
+    """
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return _one_line(error)
+    if not isinstance(data, dict):
+        return f"the top level must be a mapping of scenario keys, not {type(data).__name__}"
+    found = _find_refused_entry(data, Scenario, "", lambda value: value)
+    if found is None:
+        return _one_line(error)
+    key, message = found
+    return f"key {key!r}: {message}"
+
+
+def _field_types(schema) -> dict | None:
+    """Field name -> type of a dataclass or of a Drake pybind struct (``__fields__``)."""
+    if dataclasses.is_dataclass(schema):
+        return typing.get_type_hints(schema)
+    fields = getattr(schema, "__fields__", None)
+    if isinstance(fields, tuple) and all(hasattr(f, "name") for f in fields):
+        return {f.name: f.type for f in fields}
+    return None
+
+
+def _find_refused_entry(value, schema, key: str, wrap):
+    """``(dotted key, message)`` of the first entry under ``value`` that Drake refuses, or
+    None. ``wrap(v)`` places ``v`` at ``key`` in a document that is otherwise empty."""
+    fields = _field_types(schema)
+    if fields is not None:
+        if not isinstance(value, dict):
+            return key, (f"expected a mapping of {schema.__name__} keys, got "
+                         f"{type(value).__name__} {value!r}")
+        for name, sub in value.items():
+            path = f"{key}.{name}" if key else str(name)
+            if name not in fields:
+                return path, f"unknown key (known here: {', '.join(fields)})"
+            found = _find_refused_entry(sub, fields[name], path,
+                                        lambda v, n=name, w=wrap: w({n: v}))
+            if found is not None:
+                return found
+        return None
+    if typing.get_origin(schema) is list and isinstance(value, list):
+        (item_schema,) = typing.get_args(schema)
+        for i, sub in enumerate(value):
+            found = _find_refused_entry(sub, item_schema, f"{key}[{i}]",
+                                        lambda v, w=wrap: w([v]))
+            if found is not None:
+                return found
+        return None
+    try:
+        _load_typed(yaml.safe_dump(wrap(value)))
+    except Exception as error:  # noqa: BLE001 - any refusal is the answer
+        return key, _one_line(error)
+    return None
 
 
 def dump_scenario(scenario: Scenario) -> str:
