@@ -16,9 +16,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, SymbolicVectorSystem
 
 #: Elementwise math on numpy arrays.
-NUMPY = SimpleNamespace(exp=np.exp, maximum=np.maximum, where=np.where)
+NUMPY = SimpleNamespace(exp=np.exp, maximum=np.maximum, minimum=np.minimum, where=np.where)
 #: The same operations on pydrake.symbolic expressions.
-SYMBOLIC = SimpleNamespace(exp=sym.exp, maximum=sym.max, where=sym.if_then_else)
+SYMBOLIC = SimpleNamespace(exp=sym.exp, maximum=sym.max, minimum=sym.min,
+                           where=sym.if_then_else)
 
 
 class LegForceLaw:

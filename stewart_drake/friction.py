@@ -6,6 +6,7 @@ and keeps the continuous plant non-stiff::
 
     g(v)  = F_c + (F_s - F_c) exp(-(v / v_s)^2)          Stribeck curve, F_s = breakaway
     dz/dt = v - sigma0 |v| z / g(v)                        bristle deflection z
+          = lambda(v) (z_ss(v) - z),  lambda = sigma0 |v| / g,  z_ss = g sign(v) / sigma0
     f     = -[sigma0 z + sigma1 exp(-(v / v_d)^2) dz/dt] - b v
 
 Under a force below ``F_s`` the bristles deflect by at most ``F_s / sigma0`` (tens of
@@ -14,6 +15,11 @@ micrometres) and the rod stops: it sticks. Sliding steadily at speed v the force
 ``sigma1`` fades with speed (Olsson et al.) so the model stays passive. The viscous ``b v`` is
 native ``PrismaticJoint`` damping in the plant; the rest runs in C++ through
 :mod:`.force_elements`.
+
+The relaxation rate ``lambda`` grows with speed (6000 /s at 0.2 m/s), which would make the
+bristle state stiff for the plant's explicit integrator; it is capped at
+``max_relaxation_rate`` (2000 /s: the bristles then reach their sliding deflection within
+0.5 ms instead of instantly, which changes nothing the controller can see).
 """
 
 import math
@@ -42,6 +48,7 @@ class FrictionConfig:
     bristle_stiffness: float = 1e6  # sigma0: presliding deflection F_s / sigma0 < 0.11 mm
     bristle_damping: float = 2e3  # sigma1: damping ratio 0.46 with ~5 kg of rod + rotor
     micro_damping_velocity: float = 0.001  # v_d
+    max_relaxation_rate: float = 2000.0  # 1/s, cap on lambda(v) (see the module docstring)
 
     def __post_init__(self):
         self.validate()
@@ -59,7 +66,8 @@ class FrictionConfig:
         for name, lo, hi, unit in (("stribeck_velocity", 1e-5, 1.0, "m/s"),
                                    ("bristle_stiffness", 1e3, 1e9, "N/m"),
                                    ("bristle_damping", 0.0, 1e6, "N s/m"),
-                                   ("micro_damping_velocity", 1e-5, 1.0, "m/s")):
+                                   ("micro_damping_velocity", 1e-5, 1.0, "m/s"),
+                                   ("max_relaxation_rate", 1.0, 1e7, "1/s")):
             value = getattr(self, name)
             require(math.isfinite(value) and lo <= value <= hi, f"{prefix}.{name}", value,
                     f"[{lo:g}, {hi:g}] {unit}")
@@ -94,7 +102,11 @@ class LuGreFriction(LegForceLaw):
     def rates(self, i, z, l, v, m):
         if self.fc[i] == 0.0:
             return [0.0 * z[0]]
-        return [v - self.config.bristle_stiffness * abs(v) * z[0] / self.stribeck(i, v, m)]
+        c = self.config
+        g = self.stribeck(i, v, m)
+        rate = m.minimum(c.bristle_stiffness * abs(v) / g, c.max_relaxation_rate)
+        steady = m.where(v >= 0.0, g, -g) / c.bristle_stiffness
+        return [rate * (steady - z[0])]
 
     def force(self, i, z, l, v, m):
         if self.fc[i] == 0.0:

@@ -20,11 +20,13 @@ class SampledLegPD(LeafSystem):
 
     Inputs ``leg_lengths`` and ``leg_velocities`` (6 each, the plant truth); output
     ``force`` (6, N). ``pose_reference(t) -> (q_d, qdot_d)`` gives the task-space
-    reference, mapped to the legs by inverse kinematics and the Jacobian.
+    reference, mapped to the legs by inverse kinematics and the Jacobian. The default kd
+    keeps the rod's axial mode against the bushing stable at 3 ms even with friction off
+    (4000 N s/m is not).
     """
 
     def __init__(self, geometry: PlatformGeometry, pose_reference, kp: float = 2.0e5,
-                 kd: float = 4.0e3, feedforward=None, period: float = SAMPLE_PERIOD):
+                 kd: float = 2.0e3, feedforward=None, period: float = SAMPLE_PERIOD):
         super().__init__()
         self._g, self._reference = geometry, pose_reference
         self._kp, self._kd = kp, kd

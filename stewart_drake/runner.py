@@ -50,19 +50,28 @@ class RunResult:
 
 def _divergence_monitor(loop: ClosedLoop, tripped: list):
     """A Simulator monitor that stops the run on a NaN state or a tracking error past
-    DIVERGENCE_LIMITS; it appends its reason to ``tripped`` so the run is marked diverged."""
+    DIVERGENCE_LIMITS; it appends its reason to ``tripped`` so the run is marked diverged.
+
+    The Simulator calls it after every integrator step (0.375 ms); it looks once per
+    sample period (3 ms), soon enough and off the hot path.
+    """
     plant, truth = loop.platform.plant, loop.platform.truth
+    period, next_check = loop.command.period, [0.0]
 
     def fail(reason: str):
         tripped.append(reason)
         return EventStatus.Failed(plant, reason)
 
     def monitor(root_context):
+        t = root_context.get_time()
+        if t < next_check[0]:
+            return EventStatus.DidNothing()
+        next_check[0] = t + period
         x = plant.GetOutputPort("state").Eval(plant.GetMyContextFromRoot(root_context))
-        if not np.all(np.isfinite(x)):
+        if not math.isfinite(float(np.sum(x))):
             return fail("the plant state became NaN")
         pose = truth.task_pose_from_state(x)
-        error = np.abs(pose - loop.trajectory.evaluate(root_context.get_time())[0])
+        error = np.abs(pose - loop.trajectory.evaluate(t)[0])
         if np.any(error > DIVERGENCE_LIMITS):
             axis = int(np.argmax(error / DIVERGENCE_LIMITS))
             return fail(f"tracking error on axis {axis} reached "
