@@ -34,16 +34,23 @@ CLOSURES = ("bushing", "ball_constraint")
 class BushingParameters:
     """Force stiffness (N/m) and damping (N s/m) of the loop-closing bushings.
 
-    The loop error goes as (leg force)/k; 1e7 N/m keeps it near 0.01 mm for the 100 N
-    that a leg carries. Torque terms are zero: the bushing is a ball joint.
+    Torque terms are zero: each bushing is a ball joint. Its frames are aligned with the leg
+    (z along the rod), so ``stiffness`` acts along the leg, which carries the cylinder's
+    load (the loop error goes as force / k: 1e7 N/m keeps it near 0.01 mm for 100 N), and
+    ``lateral_stiffness`` across it, where only the legs' own weight and inertia load the
+    joint (about 10 N). The softer lateral spring moves the legs' sideways mode from about
+    4300 to 2400 rad/s, well inside the stability limit of the fixed-step integrator.
     """
 
     stiffness: float = 1e7
+    lateral_stiffness: float = 3e6
     damping: float = 500.0
 
     def __post_init__(self):
-        require(math.isfinite(self.stiffness) and 1e3 <= self.stiffness <= 1e10,
-                "plant.bushing_stiffness", self.stiffness, "[1e3, 1e10] N/m")
+        for name, value in (("bushing_stiffness", self.stiffness),
+                            ("bushing_lateral_stiffness", self.lateral_stiffness)):
+            require(math.isfinite(value) and 1e3 <= value <= 1e10, f"plant.{name}", value,
+                    "[1e3, 1e10] N/m")
         require(math.isfinite(self.damping) and 0 <= self.damping <= 1e6,
                 "plant.bushing_damping", self.damping, "[0, 1e6] N s/m")
 
@@ -179,8 +186,8 @@ def model_sdf(geometry: PlatformGeometry = PlatformGeometry(), closure: str = "b
                 "<drake:bushing_torque_stiffness>0 0 0</drake:bushing_torque_stiffness>",
                 "<drake:bushing_torque_damping>0 0 0</drake:bushing_torque_damping>",
                 "<drake:bushing_force_stiffness>"
-                f"{bushing.stiffness:.12g} {bushing.stiffness:.12g} {bushing.stiffness:.12g}"
-                "</drake:bushing_force_stiffness>",
+                f"{bushing.lateral_stiffness:.12g} {bushing.lateral_stiffness:.12g} "
+                f"{bushing.stiffness:.12g}</drake:bushing_force_stiffness>",
                 "<drake:bushing_force_damping>"
                 f"{bushing.damping:.12g} {bushing.damping:.12g} {bushing.damping:.12g}"
                 "</drake:bushing_force_damping>",

@@ -40,7 +40,8 @@ class PlantConfig:
     """How the plant is built. SI units."""
 
     closure: str = "bushing"  # "bushing" (continuous) or "ball_constraint" (discrete SAP)
-    bushing_stiffness: float = 1e7  # N/m
+    bushing_stiffness: float = 1e7  # N/m, along the leg
+    bushing_lateral_stiffness: float = 3e6  # N/m, across the leg (see BushingParameters)
     bushing_damping: float = 500.0  # N s/m
     discrete_time_step: float = 1e-3  # s, ball_constraint only
     model_file: str = ""  # empty: the model generated from the geometry
@@ -61,7 +62,8 @@ class PlantConfig:
 
     @property
     def bushing(self) -> BushingParameters:
-        return BushingParameters(self.bushing_stiffness, self.bushing_damping)
+        return BushingParameters(self.bushing_stiffness, self.bushing_lateral_stiffness,
+                                 self.bushing_damping)
 
     @property
     def time_step(self) -> float:
@@ -298,19 +300,21 @@ class StewartPlatform:
             rows.append(Jt - Ja)
         return np.vstack(rows)
 
-    def static_balance(self, plant_context, q, iterations: int = 6) -> np.ndarray:
+    def static_balance(self, plant_context, q, iterations: int = 10) -> np.ndarray:
         """Cylinder forces that hold the whole mechanism (legs included) at rest at ``q``.
 
         Newton on the plant's own inverse dynamics: the generalized force still missing
         for rest, ``r = ID(q, v = 0, vdot = 0; gravity, bushings) - B f``, is split by
         ``[B, J_c^T] [df; dlambda] = r`` into cylinder forces and loop forces (on each rod
-        tip), and each bushing is stretched by ``-dlambda / k`` to carry its share. Leaves
-        the context in that equilibrium and returns f (N).
+        tip), and each bushing is stretched by ``-K^-1 dlambda`` (K: axial and lateral
+        stiffness about the leg) to carry its share. Leaves the context in that equilibrium
+        and returns f (N).
         """
         require(self.config.closure == "bushing", "plant.closure", self.config.closure,
                 "'bushing' for a static balance with stretched bushings")
         self.set_task_state(plant_context, q)
-        plant, k, g = self.plant, self.config.bushing_stiffness, self.geometry
+        plant, g = self.plant, self.geometry
+        k_axial, k_lateral = self.config.bushing_stiffness, self.config.bushing_lateral_stiffness
         B = plant.MakeActuationMatrix()
         R0 = leg_home_rotations(g)
         nv = plant.num_velocities()
@@ -327,7 +331,10 @@ class StewartPlatform:
             x = np.concatenate([plant.GetPositions(plant_context), zero])
             tips = self.truth.rod_tips(x)
             for i in range(6):
-                d = tips[i] - dlam[i] / k - g.base_points[i]
+                u = tips[i] - g.base_points[i]
+                u /= np.linalg.norm(u)
+                axial = (dlam[i] @ u) * u
+                d = tips[i] - axial / k_axial - (dlam[i] - axial) / k_lateral - g.base_points[i]
                 angles, _, length, _ = _leg_angles_and_rates(R0[i], d, np.zeros(3))
                 self.universal_joints[i].set_angles(plant_context, angles)
                 self.prismatic_joints[i].set_translation(plant_context, length - g.home_length)

@@ -28,8 +28,8 @@ REPLAY_FPS = 30.0
 
 #: Default camera (m, Drake's z-up world): front-right of the platform and above it,
 #: looking at the middle of the legs. The platform is about 0.5 m tall, 0.56 m across.
-CAMERA_POSITION = (1.0, -1.1, 0.75)
-CAMERA_TARGET = (0.0, 0.0, 0.22)
+CAMERA_POSITION = (0.62, -0.72, 0.52)
+CAMERA_TARGET = (0.0, 0.0, 0.2)
 
 
 def start_meshcat(port: int | None = None, verbose: bool = True) -> Meshcat:

@@ -3,6 +3,7 @@ platform driven by the 3 ms leg-length PD (stewart_drake.leg_pd.SampledLegPD).""
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,7 @@ class LegPDRun:
     closure_gap: np.ndarray
     simulator: object
     platform: object
+    advance_wall_s: float = 0.0  # wall time of Simulator.AdvanceTo alone (benchmark)
 
 
 def four_axis_reference(geometry: PlatformGeometry, fade_in: float = 0.5):
@@ -68,17 +70,19 @@ def four_axis_reference(geometry: PlatformGeometry, fade_in: float = 0.5):
 
 def run_leg_pd(geometry: PlatformGeometry, config: PlantConfig, reference, duration: float,
                simulator_config=None, feedforward=None, log_period: float = 1e-3,
-               balance: bool = True) -> LegPDRun:
+               balance: bool = True, kp: float = 2.0e5, kd: float = 4.0e3) -> LegPDRun:
     """The platform under SampledLegPD tracking ``reference`` for ``duration`` seconds,
     starting at rest at ``reference(0)``. With ``balance`` (bushing plants only) the start is
     the static balance there and the PD's feed-forward is its force, unless ``feedforward``
-    is given."""
+    is given. ``kd`` = 4000 N s/m (SampledLegPD's default) needs the cylinders' viscous
+    friction: without it the 3 ms PD destabilises the rod's axial mode against the bushing
+    (measured: stable at 2000, 0.26 mm gap at 3000, mm-size chatter at 4000 N s/m)."""
     builder = DiagramBuilder()
     platform = add_stewart_platform(builder, geometry, config)
     q0 = np.asarray(reference(0.0)[0], dtype=float)
     if feedforward is None:
         feedforward = static_balance_forces(geometry, q0)
-    pd = builder.AddNamedSystem("leg_pd", SampledLegPD(geometry, reference,
+    pd = builder.AddNamedSystem("leg_pd", SampledLegPD(geometry, reference, kp=kp, kd=kd,
                                                        feedforward=feedforward))
     truth = platform.truth
     builder.Connect(truth.GetOutputPort("leg_lengths"), pd.GetInputPort("leg_lengths"))
@@ -96,11 +100,13 @@ def run_leg_pd(geometry: PlatformGeometry, config: PlantConfig, reference, durat
     else:
         platform.set_task_state(plant_context, q0)
     simulator.Initialize()
+    start = time.perf_counter()
     simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
     data = {name: log.FindLog(context) for name, log in logs.items()}
     return LegPDRun(data["task_pose"].sample_times().copy(),
                     data["task_pose"].data().T.copy(), data["leg_lengths"].data().T.copy(),
-                    data["closure_gap"].data().T.copy(), simulator, platform)
+                    data["closure_gap"].data().T.copy(), simulator, platform, wall)
 
 
 _BALANCE_CACHE: dict = {}

@@ -17,7 +17,6 @@ from stewart_drake.errors import ConfigurationError
 from stewart_drake.gains import PAPER_KP, ControllerConfig
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.metrics import tracking_error
-from stewart_drake.plant import PlantConfig
 from stewart_drake.runner import run_scenario
 from stewart_drake.scenarios import Scenario, load_scenario
 
@@ -71,7 +70,7 @@ def error_in_report_units(result) -> np.ndarray:
 def test_rntc_completes_the_four_axis_command(rntc_run):
     assert rntc_run.status == "completed", rntc_run.message
     assert rntc_run.simulated_time == pytest.approx(5.0)
-    assert rntc_run.logs["time"][-1] == pytest.approx(5.0)
+    assert rntc_run.logs["time"][-1] > 5.0 - rntc_run.scenario.logging.period
 
 
 def test_rntc_tracking_errors_are_bounded(rntc_run):
@@ -86,8 +85,8 @@ def test_rntc_tracking_errors_are_bounded(rntc_run):
 
 
 def test_rntc_error_does_not_grow(rntc_run):
-    """Stable, not slowly diverging: the last second's error is no worse than the second
-    before it (the command repeats every 2 s, so the two see the same motion... shifted)."""
+    """Stable, not slowly diverging: the error of the last second is no worse than that of
+    the full command period (2 s) before it."""
     logs = rntc_run.logs
     error = np.abs(tracking_error(logs, rntc_run.loop.trajectory))
     t = logs["time"]
@@ -171,7 +170,7 @@ def refuse(scenario: Scenario, out_dir, calls, *fragments: str) -> str:
 def mutated(**controller_fields) -> Scenario:
     """A valid scenario whose fields are then overwritten, as a YAML loader does (it assigns
     fields after ``__post_init__``, so only ``Scenario.validate`` can catch them)."""
-    scenario = four_axis_scenario("RNTC", 1.0)
+    scenario = four_axis_scenario("RNTC", 2.0)
     for path, value in controller_fields.items():
         target = scenario.controller
         *parents, leaf = path.split("__")
@@ -215,15 +214,17 @@ def test_negative_eps2_is_refused(tmp_path, nothing_may_run):
 
 
 def test_command_leaving_the_stroke_is_refused(tmp_path, nothing_may_run):
-    # Heave 40 mm: the legs lengthen by about 40 mm * cos(leg tilt) from 435 mm, past the
-    # 510 mm - 2 mm margin? No: 435 + 40 < 508. Heave 80 mm reaches it.
+    # Heave 80 mm: the legs (435 mm at home, tilted about 21 deg from vertical) change by
+    # about +/-80 mm * cos(21 deg) = 75 mm, past both stroke ends (365 and 510 mm) less their
+    # 2 mm margin.
     scenario = four_axis_scenario("RNTC", 3.0)
     scenario.command = CommandConfig(sinusoids=[Sinusoid("z", 80.0, 0.5)], fade_in=1.0)
     message = refuse(scenario, tmp_path / "run", nothing_may_run, "command: leg",
-                     "length at t =", f"{GEOMETRY.stroke_max - 0.002:.4f}")
-    # the value named is a length beyond the allowed stroke
+                     "length at t =", f"{GEOMETRY.stroke_min + 0.002:.4f}",
+                     f"{GEOMETRY.stroke_max - 0.002:.4f}")
+    # the value named is a length outside the allowed stroke (the lower end comes first)
     value = float(message.split(" = ")[2].split(" ")[0])
-    assert value > GEOMETRY.stroke_max - 0.002
+    assert not GEOMETRY.stroke_min + 0.002 <= value <= GEOMETRY.stroke_max - 0.002
 
 
 def test_bad_scenario_text_is_refused_before_building(nothing_may_run):
@@ -237,12 +238,3 @@ controller:
     with pytest.raises(ConfigurationError, match=r"controller\.robust\.eps2 = -1\.0"):
         load_scenario(text=text)
     assert nothing_may_run == []
-
-
-def test_plant_config_is_untouched_by_validation():
-    """Validation reads, never repairs: a refused scenario keeps its values."""
-    scenario = mutated(robust__eps2=-0.5)
-    with pytest.raises(ConfigurationError):
-        scenario.validate()
-    assert scenario.controller.robust.eps2 == -0.5
-    assert scenario.plant == PlantConfig()

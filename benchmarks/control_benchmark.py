@@ -1,0 +1,131 @@
+"""Speed of the 3 ms digital stages and of the whole closed loop (issue 3's benchmark).
+
+``python benchmarks/control_benchmark.py [--json] [--duration 10]``
+
+1. Simulates ``duration`` s of the paper's four-axis command (SPEC section 7) under RNTC on
+   the full plant with the default scenario settings, and reports its realtime factor
+   (simulated time / wall time of ``Simulator.AdvanceTo``, diagram building excluded).
+2. Replays that run's recorded signals through a standalone estimator and each controller:
+   per sample, the inputs are set to the recorded values, the output that triggers the
+   cached ``_step`` is evaluated (timed), and the step is committed with
+   ``EvalUniquePeriodicDiscreteUpdate`` (not timed), so the warm starts and trackers see
+   what they saw in the loop. The mean wall time of one update is reported in us.
+3. The same realtime factor for PIDFFC.
+
+Targets (issue 3): ``estimator_us + controller_us <= 200``; ``closed_loop_realtime_factor >= 4``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+
+from stewart_drake.commands import four_axis_command
+from stewart_drake.controllers import make_controller
+from stewart_drake.estimator import PoseEstimator
+from stewart_drake.gains import CONTROLLER_KINDS, ControllerConfig
+from stewart_drake.runner import run_scenario
+from stewart_drake.scenarios import Scenario
+
+#: Recorded signal feeding each input port of the stages.
+INPUT_SIGNALS = {"measured_lengths": "measured_lengths", "q_hat": "q_hat",
+                 "qdot_hat": "qdot_hat", "lengths_hat": "lengths_hat",
+                 "length_rates_hat": "length_rates_hat", "reference": "reference"}
+
+
+def four_axis_run(kind: str, duration: float):
+    scenario = Scenario(name=f"benchmark_{kind}", duration=duration,
+                        command=four_axis_command(fade_in=1.0),
+                        controller=ControllerConfig(kind=kind))
+    result = run_scenario(scenario)
+    if not result.ok:
+        raise SystemExit(f"the {kind} benchmark run did not complete: {result.message}")
+    return result
+
+
+def time_updates(system, logs: dict, output: str, initialize=None, repeats: int = 1) -> dict:
+    """Mean and median wall time (us) of one update of ``system`` replaying ``logs``."""
+    context = system.CreateDefaultContext()
+    if initialize is not None:
+        initialize(context)
+    ports = [(system.GetInputPort(name), logs[INPUT_SIGNALS[name]])
+             for name in INPUT_SIGNALS if system.HasInputPort(name)]
+    out = system.GetOutputPort(output)
+    samples = []
+    clock = time.perf_counter
+    for _ in range(repeats):
+        for k in range(len(logs["time"])):
+            for port, signal in ports:
+                port.FixValue(context, signal[k])
+            start = clock()
+            out.Eval(context)
+            samples.append(clock() - start)
+            context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+    samples = np.array(samples) * 1e6
+    return {"mean_us": float(samples.mean()), "median_us": float(np.median(samples)),
+            "p99_us": float(np.percentile(samples, 99)), "updates": int(samples.size)}
+
+
+def benchmark(duration: float) -> dict:
+    rntc = four_axis_run("RNTC", duration)
+    scenario, logs = rntc.scenario, rntc.logs
+    q0 = rntc.loop.initial_pose()
+    estimator = PoseEstimator(scenario.geometry, scenario.estimator, initial_pose=q0)
+    est = time_updates(estimator, logs, "q_hat")
+    controllers = {}
+    for kind in CONTROLLER_KINDS:
+        system = make_controller(ControllerConfig(kind=kind), scenario.geometry)
+        controllers[kind] = time_updates(system, logs, "force")
+    pidffc = four_axis_run("PIDFFC", duration)
+    fk = logs["fk_status"]
+    return {
+        "estimator_us": est["mean_us"],
+        "controller_us": controllers["RNTC"]["mean_us"],
+        "estimator_plus_controller_us": est["mean_us"] + controllers["RNTC"]["mean_us"],
+        "closed_loop_realtime_factor": rntc.summary["realtime_factor"],
+        "closed_loop_wall_time_s": rntc.wall_time,
+        "closed_loop_simulated_s": rntc.simulated_time,
+        "pidffc_realtime_factor": pidffc.summary["realtime_factor"],
+        "estimator": est,
+        "controllers_us": {kind: stats["mean_us"] for kind, stats in controllers.items()},
+        "controllers": controllers,
+        "fk_mean_iterations": float(np.mean(fk[:, 1])),
+        "rntc_max_translation_mm": rntc.summary["max_translation_mm"],
+        "rntc_max_rotation_deg": rntc.summary["max_rotation_deg"],
+        "duration_s": duration,
+        "integrator": f"{scenario.simulator.integration_scheme} "
+                      f"{scenario.simulator.max_step_size * 1e3:g} ms",
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+    }
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(
+        description="Time one 3 ms estimator and controller update (replayed from a "
+                    "recorded run) and the closed loop's realtime factor.")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--duration", type=float, default=10.0,
+                        help="simulated seconds of the four-axis command (default 10)")
+    args = parser.parse_args(argv)
+    if not args.duration > 1.0:
+        parser.error(f"--duration = {args.duration!r} is invalid: allowed > 1 s")
+    result = benchmark(args.duration)
+    if args.json:
+        print(json.dumps(result))
+        return
+    print(f"estimator update      {result['estimator_us']:8.1f} us "
+          f"(FK {result['fk_mean_iterations']:.2f} Newton steps on average)")
+    for kind, us in result["controllers_us"].items():
+        print(f"{kind:6s} update         {us:8.1f} us")
+    print(f"RNTC closed loop      {result['closed_loop_realtime_factor']:8.2f} x realtime "
+          f"({result['closed_loop_simulated_s']:.1f} s in {result['closed_loop_wall_time_s']:.2f} s)")
+    print(f"PIDFFC closed loop    {result['pidffc_realtime_factor']:8.2f} x realtime")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,312 @@
+"""``stewart-drake``: simulate a scenario, reproduce the paper, draw the diagram, validate.
+
+Exit codes: 0 done; 1 a run failed or diverged (its results are still written) or the
+diagram could not be rendered; 2 a user's error (bad scenario, option or file), reported on
+one line ``stewart-drake: error: ...`` before anything is written.
+"""
+
+import argparse
+import shutil
+import sys
+import time
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import yaml
+
+from .errors import ConfigurationError
+from .gains import CONTROLLER_KINDS
+
+PROG = "stewart-drake"
+USER_ERROR, RUN_FAILED = 2, 1
+DIAGRAM_OUT = Path(__file__).resolve().parents[1] / "diagrams" / "closed_loop.svg"
+
+
+class ProgressBar:
+    """A one-line progress bar on ``stream`` (stderr). On a terminal it redraws in place;
+    elsewhere (CI logs) it prints only the lines given a ``note``, so logs stay short."""
+
+    def __init__(self, total: float, label: str, stream=None, width: int = 28):
+        self.total, self.label, self.width = total, label, width
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.start = time.perf_counter()
+
+    def update(self, done: float, note: str = "", count: str | None = None) -> None:
+        fraction = min(1.0, done / self.total) if self.total > 0 else 1.0
+        count = count if count is not None else f"{done:.1f}/{self.total:g}"
+        elapsed = time.perf_counter() - self.start
+        if self.tty:
+            filled = int(round(fraction * self.width))
+            bar = "#" * filled + "." * (self.width - filled)
+            self.stream.write(f"\r{self.label} [{bar}] {count} {elapsed:5.1f} s {note}"
+                              .ljust(100)[:100].rstrip() + "\033[K")
+        elif note:
+            self.stream.write(f"{self.label} {count} {elapsed:.1f} s {note}\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _package_version() -> str:
+    try:
+        return version("stewart_drake")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _resolve_scenario(name: str) -> Path:
+    """A path, or the name of a paper scenario in diagrams/ (e.g. ``four_axis``)."""
+    from .scenarios import paper_scenarios
+    path = Path(name)
+    if path.is_file():
+        return path
+    known = paper_scenarios()
+    if name in known:
+        return known[name]
+    raise ConfigurationError(f"scenario file {name!r} is invalid: no such file "
+                             f"(paper scenarios: {', '.join(known)})")
+
+
+def _number(text: str, lowest: float, strict: bool) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (value > lowest if strict else value >= lowest) or value != value:
+        raise argparse.ArgumentTypeError(f"{text!r} must be {'>' if strict else '>='} {lowest:g}")
+    return value
+
+
+def _positive(text: str) -> float:
+    return _number(text, 0.0, strict=True)
+
+
+def _non_negative(text: str) -> float:
+    return _number(text, 0.0, strict=False)
+
+
+def _jobs(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
+    return value
+
+
+def _add_run_length(parser) -> None:
+    parser.add_argument("--duration", type=_positive, metavar="S",
+                        help="simulated time (s), instead of the scenario's")
+    parser.add_argument("--metrics-start", type=_non_negative, metavar="S",
+                        help="measure errors from this time on (s), instead of the scenario's "
+                             "logging.metrics_start (must stay below the duration)")
+
+
+def _error_table(summary: dict) -> str:
+    from .metrics import DOF
+    tracking = summary.get("tracking")
+    if not tracking:
+        return "  (no samples in the metrics window)"
+    lines = ["  DOF    unit     max       RMS"]
+    for i, d in enumerate(DOF):
+        unit = "mm" if i < 3 else "deg"
+        lines.append(f"  {d:<6} {unit:<4} {tracking[d]['max']:9.4f} {tracking[d]['rms']:9.4f}")
+    lines.append(f"  max translational error {summary['max_translation_mm']:.4f} mm, "
+                 f"max rotational error {summary['max_rotation_deg']:.4f} deg")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------
+# subcommands
+# ------------------------------------------------------------------------------------------
+def _load(args):
+    from .reproduce import apply_overrides
+    from .scenarios import load_scenario
+    path = _resolve_scenario(args.scenario)
+    scenario = load_scenario(path)
+    return path, apply_overrides(scenario, getattr(args, "controller", None),
+                                 getattr(args, "duration", None),
+                                 getattr(args, "metrics_start", None))
+
+
+def cmd_validate(args) -> int:
+    path, scenario = _load(args)
+    print(f"OK: {path} (name {scenario.name!r}, controller {scenario.controller.kind}, "
+          f"{scenario.duration:g} s)")
+    return 0
+
+
+def _start_meshcat():
+    try:
+        from . import visualization
+        start = getattr(visualization, "start_meshcat", None)
+    except ImportError:
+        start = None
+    if start is None:
+        from pydrake.geometry import StartMeshcat as start
+    return start()
+
+
+def cmd_simulate(args) -> int:
+    from .runner import run_scenario
+    _, scenario = _load(args)  # every check before anything is created
+    out = Path(args.out) if args.out else Path("results") / (
+        f"{scenario.name}_{scenario.controller.kind}")
+    meshcat = None
+    if args.meshcat:
+        meshcat = _start_meshcat()
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        if scenario.simulator.target_realtime_rate <= 0:
+            scenario.simulator.target_realtime_rate = 1.0  # watchable
+    bar = ProgressBar(scenario.duration, f"{scenario.name} {scenario.controller.kind}")
+    result = run_scenario(scenario, out, meshcat=meshcat, html_replay=args.html or None,
+                          progress=lambda t, total: bar.update(t, count=f"{t:.1f}/{total:g} s"))
+    bar.close()
+    s = result.summary
+    print(f"{scenario.name} / {scenario.controller.kind}: {result.status} after "
+          f"{result.simulated_time:.3f} s simulated in {result.wall_time:.2f} s wall "
+          f"({s.get('realtime_factor', float('nan')):.2f}x real time)")
+    if result.message:
+        print(f"  {result.message}")
+    print(_error_table(s))
+    print(f"results: {result.out_dir}")
+    if meshcat is not None and sys.stdin.isatty():
+        input(f"Meshcat is still serving at {meshcat.web_url()}; press Enter to quit. ")
+    return 0 if result.ok else RUN_FAILED
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import plan, reproduce
+    total = len(plan())
+    bar = ProgressBar(total, "reproduce")
+
+    def done(n, total, outcome):
+        s = outcome.summary
+        wall = s.get("wall_time_s")
+        note = f"{outcome.spec.key}: {outcome.status}" + (
+            f" ({wall:.1f} s)" if isinstance(wall, float) else "")
+        bar.update(n, note=note, count=f"{n}/{total}")
+
+    result = reproduce(args.out, jobs=args.jobs, duration=args.duration,
+                       metrics_start=args.metrics_start, html_replay=not args.no_html,
+                       on_run_done=done)
+    bar.close()
+    from .report import results_table
+    print(results_table(result.report))
+    print(f"report: {result.out_dir / 'report.md'} ({len(result.figures)} figures, "
+          f"runs {result.wall_time:.1f} s wall)")
+    for line in result.failed:
+        print(f"failed: {line}", file=sys.stderr)
+    return 0 if result.ok else RUN_FAILED
+
+
+def cmd_diagram(args) -> int:
+    import pydot
+    from .closed_loop import build_closed_loop
+    from .scenarios import load_scenario
+    scenario = load_scenario(_resolve_scenario(args.scenario)) if args.scenario else \
+        load_scenario(text="{}")
+    targets = [Path(args.out)] if args.out else [DIAGRAM_OUT, DIAGRAM_OUT.with_suffix(".png")]
+    for target in targets:
+        if target.suffix not in (".svg", ".png", ".dot"):
+            raise ConfigurationError(f"--out = {str(target)!r} is invalid: allowed a .svg, "
+                                     ".png or .dot file")
+    dot_text = build_closed_loop(scenario).diagram.GetGraphvizString(max_depth=args.max_depth)
+    for target in targets:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    if all(t.suffix == ".dot" for t in targets) or shutil.which("dot") is None:
+        dot_file = targets[0].with_suffix(".dot")
+        dot_file.write_text(dot_text)
+        if any(t.suffix != ".dot" for t in targets):
+            print(f"{PROG}: Graphviz's 'dot' program is not installed: wrote {dot_file} only "
+                  "(install graphviz, e.g. apt-get install graphviz, to render it)",
+                  file=sys.stderr)
+            return RUN_FAILED
+        print(f"wrote {dot_file}")
+        return 0
+    (graph,) = pydot.graph_from_dot_data(dot_text)
+    for target in targets:
+        if target.suffix == ".dot":
+            target.write_text(dot_text)
+        else:
+            target.write_bytes(graph.create(format=target.suffix[1:]))
+        print(f"wrote {target}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG, description="Drake digital twin of a 6-DOF Stewart platform (RNTC, "
+                               "NCFFC, PIDFFC, PID): simulate scenarios, reproduce the paper.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_package_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("simulate", help="run one scenario file and save its results",
+                       description="Run one scenario (a YAML file, or the name of one in "
+                                   "diagrams/) and write logs.npz, summary.json and "
+                                   "scenario.yaml into the output folder.")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file or paper scenario name")
+    p.add_argument("--controller", choices=CONTROLLER_KINDS,
+                   help="controller kind instead of the scenario's (its gains are kept)")
+    _add_run_length(p)
+    p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat")
+    p.add_argument("--html", action="store_true",
+                   help="also save a self-contained Meshcat replay (replay.html)")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder (default: results/<scenario name>_<controller>)")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("reproduce", help="the main job: every paper experiment, all "
+                                         "controllers, figures and report",
+                       description="Run single_axis_roll and four_axis under RNTC, NCFFC, "
+                                   "PIDFFC and PID in parallel; write Figs. 5-13, a bar chart, "
+                                   "report.md and report.json.")
+    p.add_argument("--out", metavar="DIR", default="results/reproduce",
+                   help="output folder (default: results/reproduce)")
+    p.add_argument("--jobs", type=_jobs, metavar="N",
+                   help="parallel processes (default: the number of CPUs)")
+    _add_run_length(p)
+    p.add_argument("--no-html", action="store_true",
+                   help="skip the Meshcat replay of the four-axis RNTC run")
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("diagram", help="render the closed-loop diagram with Graphviz",
+                       description="Render the closed loop's Graphviz picture (default: "
+                                   "diagrams/closed_loop.svg and .png).")
+    p.add_argument("--out", metavar="FILE", help="a .svg, .png or .dot file")
+    p.add_argument("--scenario", metavar="SCENARIO", help="scenario to build (default: "
+                                                          "the defaults, RNTC)")
+    p.add_argument("--max-depth", type=int, default=2, help="subsystem depth drawn (2)")
+    p.set_defaults(func=cmd_diagram)
+
+    p = sub.add_parser("validate", help="load and check a scenario file only",
+                       description="Load and validate a scenario; print OK or the error.")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file or paper scenario name")
+    p.add_argument("--controller", choices=CONTROLLER_KINDS)
+    _add_run_length(p)
+    p.set_defaults(func=cmd_validate)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigurationError, FileNotFoundError, IsADirectoryError, yaml.YAMLError) as error:
+        message = " ".join(str(error).split())
+        sys.stderr.write(f"{PROG}: error: {message}\n")
+        return USER_ERROR
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{PROG}: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

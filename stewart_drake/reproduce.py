@@ -1,0 +1,297 @@
+"""The main job (issue 4, SPEC section 7): every experiment of the paper's Sec. 4 with all
+four controllers, run in parallel, then the figures (Figs. 5-13), ``report.json`` and
+``report.md``.
+
+Runs: ``single_axis_roll`` (roll 5 deg / 0.5 Hz, Figs. 8-10) and ``four_axis`` (Figs. 11-13),
+each under RNTC, NCFFC, PIDFFC and PID. The checks reuse them where the paper's command is
+the same: Fig. 5 (estimator) = four-axis RNTC, Fig. 6 (rate gyro) = single-axis-roll RNTC,
+Fig. 7 (PID vs PIDFFC) = single-axis-roll PID and PIDFFC.
+
+Everything is validated before anything is written; each run is saved atomically into
+``<out>/runs/<experiment>_<controller>/`` (runner.save_results) and a failed or diverged run
+still leaves its logs and its status.
+"""
+
+import copy
+import json
+import multiprocessing
+import os
+import tempfile
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import figures, report
+from .commands import trajectory
+from .errors import require
+from .gains import CONTROLLER_KINDS
+from .kinematics import inverse_kinematics
+from .metrics import tracking_error
+from .runner import run_scenario
+from .scenarios import SCENARIO_DIR, Scenario, load_scenario
+
+EXPERIMENTS = ("single_axis_roll", "four_axis")
+#: The run whose Meshcat animation is saved as a self-contained replay.html.
+HTML_REPLAY_RUN = ("four_axis", "RNTC")
+DEFAULT_OUT = Path("results") / "reproduce"
+
+
+def apply_overrides(scenario: Scenario, controller: str | None = None,
+                    duration: float | None = None,
+                    metrics_start: float | None = None) -> Scenario:
+    """A validated copy of ``scenario`` with another controller kind (its gains kept), run
+    length or start of the metrics window (s)."""
+    scenario = copy.deepcopy(scenario)
+    if controller is not None:
+        scenario.controller.kind = controller
+    if duration is not None:
+        scenario.duration = float(duration)
+    if metrics_start is not None:
+        scenario.logging.metrics_start = float(metrics_start)
+    scenario.validate()
+    return scenario
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of the main job: a paper scenario file under one controller."""
+
+    experiment: str
+    controller: str
+    duration: float | None = None
+    metrics_start: float | None = None
+    html_replay: bool = False
+
+    @property
+    def key(self) -> str:
+        return f"{self.experiment}_{self.controller}"
+
+    def scenario(self) -> Scenario:
+        return apply_overrides(load_scenario(SCENARIO_DIR / f"{self.experiment}.yaml"),
+                               self.controller, self.duration, self.metrics_start)
+
+
+@dataclass
+class RunOutcome:
+    """What a worker sends back: the run's status, summary and logs (picklable)."""
+
+    spec: RunSpec
+    status: str
+    message: str
+    summary: dict
+    logs: dict
+    out_dir: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "completed"
+
+
+@dataclass
+class Reproduction:
+    """The main job's products."""
+
+    out_dir: Path
+    outcomes: dict  # (experiment, controller) -> RunOutcome
+    figures: list[Path]
+    report: dict
+    wall_time: float
+    failed: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+
+def plan(duration: float | None = None, metrics_start: float | None = None,
+         html_replay: bool = True) -> list[RunSpec]:
+    """Every run of the main job, four-axis first (it holds the replay)."""
+    return [RunSpec(e, c, duration, metrics_start,
+                    html_replay and (e, c) == HTML_REPLAY_RUN)
+            for e in reversed(EXPERIMENTS) for c in CONTROLLER_KINDS]
+
+
+def run_one(spec: RunSpec, runs_dir) -> RunOutcome:
+    """Build the diagram in this process, simulate, save the run; never raises for a run
+    that goes wrong (its status says so)."""
+    out_dir = Path(runs_dir) / spec.key
+    try:
+        result = run_scenario(spec.scenario(), out_dir, html_replay=spec.html_replay)
+    except Exception as error:  # noqa: BLE001 - the job goes on; the report shows it
+        text = " ".join(str(error).split()) or type(error).__name__
+        return RunOutcome(spec, "failed", f"{type(error).__name__}: {text}",
+                          {"status": "failed", "traceback": traceback.format_exc()}, {})
+    return RunOutcome(spec, result.status, result.message, result.summary, result.logs,
+                      str(result.out_dir))
+
+
+def _run_one_packed(args) -> RunOutcome:
+    return run_one(*args)
+
+
+def run_all(specs: list[RunSpec], runs_dir, jobs: int, on_run_done=None) -> list[RunOutcome]:
+    """Run ``specs`` on ``jobs`` processes (each builds its own diagram; ``spawn``, so no
+    Drake state is forked). ``on_run_done(done, total, outcome)`` after each run."""
+    work = [(spec, str(runs_dir)) for spec in specs]
+    outcomes = []
+
+    def record(outcome):
+        outcomes.append(outcome)
+        if on_run_done is not None:
+            on_run_done(len(outcomes), len(specs), outcome)
+
+    if jobs <= 1:
+        for item in work:
+            record(_run_one_packed(item))
+    else:
+        with multiprocessing.get_context("spawn").Pool(jobs) as pool:
+            for outcome in pool.imap_unordered(_run_one_packed, work):
+                record(outcome)
+    return outcomes
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _window(logs: dict, scenario: Scenario) -> np.ndarray:
+    return logs["time"] >= scenario.logging.metrics_start
+
+
+def checks(outcomes: dict, scenarios: dict) -> dict:
+    """The numbers of Figs. 5-7 that summaries do not hold as such."""
+    out = {}
+    run = outcomes.get(("four_axis", "RNTC"))
+    if run is not None and run.summary.get("samples"):
+        ik = run.summary["ik_of_estimate_vs_measured"]
+        out["estimator_check"] = {"figure": 5, "source_run": "four_axis/RNTC",
+                                  "max_percent_of_home_length": ik["max_percent_of_home_length"],
+                                  "max_mm": ik["max_mm"],
+                                  "paper_limit_percent": report.PAPER_FIG5_LIMIT_PERCENT}
+    run = outcomes.get(("single_axis_roll", "RNTC"))
+    if run is not None and run.summary.get("samples"):
+        window = _window(run.logs, scenarios[run.spec.key])
+        peak = float(np.degrees(np.max(np.abs(run.logs["gyro"][window, 0]))))
+        out["angular_rate_check"] = {"figure": 6, "source_run": "single_axis_roll/RNTC",
+                                     "error_deg_s": run.summary["angular_rate_vs_gyro_deg_s"],
+                                     "peak_gyro_roll_rate_deg_s": peak}
+    pid, ffc = (outcomes.get(("single_axis_roll", c)) for c in ("PID", "PIDFFC"))
+    if pid is not None and ffc is not None and pid.summary.get("samples") \
+            and ffc.summary.get("samples"):
+        out["pid_vs_pidffc"] = {
+            "figure": 7, "source_runs": ["single_axis_roll/PID", "single_axis_roll/PIDFFC"],
+            **{c: {"max_translation_mm": r.summary["max_translation_mm"],
+                   "max_rotation_deg": r.summary["max_rotation_deg"],
+                   "max_roll_deg": r.summary["tracking"]["roll"]["max"],
+                   "rms_roll_deg": r.summary["tracking"]["roll"]["rms"]}
+               for c, r in (("PID", pid), ("PIDFFC", ffc))}}
+    return out
+
+
+#: Figs. 8-13: (experiment, controller) -> (file name, title).
+ERROR_FIGURES = {
+    ("single_axis_roll", "PIDFFC"): ("fig08_roll_PIDFFC.png", "Fig. 8"),
+    ("single_axis_roll", "NCFFC"): ("fig09_roll_NCFFC.png", "Fig. 9"),
+    ("single_axis_roll", "RNTC"): ("fig10_roll_RNTC.png", "Fig. 10"),
+    ("four_axis", "PIDFFC"): ("fig11_four_axis_PIDFFC.png", "Fig. 11"),
+    ("four_axis", "NCFFC"): ("fig12_four_axis_NCFFC.png", "Fig. 12"),
+    ("four_axis", "RNTC"): ("fig13_four_axis_RNTC.png", "Fig. 13"),
+}
+COMMAND_TEXT = {"single_axis_roll": "roll 5 deg / 0.5 Hz",
+                "four_axis": "roll 2/1, pitch 5/0.5, yaw 2.5/1 (deg/Hz), heave 5 mm/0.5 Hz"}
+
+
+def draw_figures(outcomes: dict, scenarios: dict, out_dir: Path) -> list[Path]:
+    """Figs. 5-13 and the bar chart of max errors; a run without logs is skipped."""
+    drawn = []
+
+    def usable(key):
+        run = outcomes.get(key)
+        return run if run is not None and len(run.logs.get("time", ())) > 1 else None
+
+    def errors_of(run):
+        return tracking_error(run.logs, trajectory(scenarios[run.spec.key].command,
+                                                   scenarios[run.spec.key].geometry))
+
+    if run := usable(("four_axis", "RNTC")):
+        s = scenarios[run.spec.key]
+        drawn.append(figures.length_errors(
+            run.logs["time"], inverse_kinematics(s.geometry, run.logs["q_hat"]),
+            run.logs["measured_lengths"], s.geometry.home_length,
+            "Fig. 5: IK of the estimated pose - measured lengths (four-axis, RNTC)",
+            out_dir / "fig05_estimator_check.png", s.logging.metrics_start,
+            report.PAPER_FIG5_LIMIT_PERCENT))
+    if run := usable(("single_axis_roll", "RNTC")):
+        s = scenarios[run.spec.key]
+        drawn.append(figures.rate_check(
+            run.logs["time"], figures.body_rates(run.logs["q_hat"], run.logs["qdot_hat"]),
+            run.logs["gyro"], "Fig. 6: estimated roll rate vs rate gyro (roll 5 deg / 0.5 Hz)",
+            out_dir / "fig06_angular_rate_check.png", 0, s.logging.metrics_start))
+    pair = [usable(("single_axis_roll", c)) for c in ("PID", "PIDFFC")]
+    if all(pair):
+        drawn.append(figures.six_dof_errors(
+            pair[0].logs["time"], {r.spec.controller: errors_of(r) for r in pair},
+            "Fig. 7: PID vs PIDFFC under roll 5 deg / 0.5 Hz", out_dir / "fig07_pid_vs_pidffc.png",
+            scenarios[pair[0].spec.key].logging.metrics_start))
+    for key, (name, label) in ERROR_FIGURES.items():
+        if run := usable(key):
+            drawn.append(figures.six_dof_errors(
+                run.logs["time"], {key[1]: errors_of(run)},
+                f"{label}: 6 DOF errors, {key[1]}, {COMMAND_TEXT[key[0]]}", out_dir / name,
+                scenarios[run.spec.key].logging.metrics_start))
+    table = {e: {c: tuple(_value(outcomes.get((e, c)), m)
+                          for m in ("max_translation_mm", "max_rotation_deg"))
+                 for c in CONTROLLER_KINDS} for e in EXPERIMENTS}
+    drawn.append(figures.max_error_bars(table, out_dir / "fig14_max_errors.png",
+                                        report.paper_bounds()))
+    return drawn
+
+
+def _value(run: RunOutcome | None, key: str) -> float:
+    value = None if run is None else run.summary.get(key)
+    return float("nan") if value is None else float(value)
+
+
+def reproduce(out_dir=DEFAULT_OUT, jobs: int | None = None, duration: float | None = None,
+              metrics_start: float | None = None, html_replay: bool = True,
+              on_run_done=None) -> Reproduction:
+    """Run the main job into ``out_dir`` (see the module docstring). Raises
+    ConfigurationError before writing anything if an override is invalid."""
+    jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    require(isinstance(jobs, int) and jobs >= 1, "--jobs", jobs, "an integer >= 1")
+    specs = plan(duration, metrics_start, html_replay)
+    scenarios = {spec.key: spec.scenario() for spec in specs}  # validate every run first
+    out_dir = Path(out_dir)
+    start = time.perf_counter()
+    results = run_all(specs, out_dir / "runs", min(jobs, len(specs)), on_run_done)
+    wall = time.perf_counter() - start
+    outcomes = {(r.spec.experiment, r.spec.controller): r for r in results}
+    drawn = draw_figures(outcomes, scenarios, out_dir)
+    settings = {"duration_s": {k: s.duration for k, s in scenarios.items()},
+                "metrics_start_s": {k: s.logging.metrics_start for k, s in scenarios.items()},
+                "jobs": jobs, "runs_wall_time_s": wall}
+    summaries = {e: {c: dict(outcomes[(e, c)].summary, status=outcomes[(e, c)].status,
+                             message=outcomes[(e, c)].message,
+                             run_dir=os.path.relpath(outcomes[(e, c)].out_dir or
+                                                     out_dir / "runs" / f"{e}_{c}", out_dir))
+                     for c in CONTROLLER_KINDS} for e in EXPERIMENTS}
+    controller_configs = {kind: scenarios[f"four_axis_{kind}"].controller
+                          for kind in CONTROLLER_KINDS}
+    data = report.build(summaries, checks(outcomes, scenarios), controller_configs, settings,
+                        [p.name for p in drawn])
+    if (out_dir / "runs" / "four_axis_RNTC" / "replay.html").is_file():
+        data["html_replay"] = "runs/four_axis_RNTC/replay.html"
+    _write_atomically(out_dir / "report.json", json.dumps(data, indent=2, default=float) + "\n")
+    _write_atomically(out_dir / "report.md", report.markdown(data))
+    failed = [f"{r.spec.key}: {r.status} ({r.message})" for r in results if not r.ok]
+    return Reproduction(out_dir, outcomes, drawn, data, wall, failed)

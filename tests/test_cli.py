@@ -1,0 +1,195 @@
+"""The ``stewart-drake`` command line: help, user errors (one line, exit 2, nothing written),
+``simulate`` results on disk, a diverging run, ``validate`` and ``diagram``."""
+
+from __future__ import annotations
+
+import io
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from stewart_drake import cli
+from stewart_drake.gains import PAPER_KV
+from stewart_drake.scenarios import load_scenario
+
+SHORT = {"name": "short", "duration": 1.5, "logging": {"metrics_start": 0.5},
+         "command": {"fade_in": 0.5,
+                     "sinusoids": [{"axis": "roll", "amplitude": 2.0, "frequency": 0.5}]}}
+
+
+def write_scenario(tmp_path: Path, data: dict | str, name: str = "scenario.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(data if isinstance(data, str) else yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize("command", [[], ["simulate"], ["reproduce"], ["diagram"],
+                                     ["validate"]])
+def test_help_exits_zero(command, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(command + ["--help"])
+    assert exit_info.value.code == 0
+    assert "usage: stewart-drake" in capsys.readouterr().out
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.startswith("stewart-drake ")
+
+
+BAD_SCENARIOS = {
+    "unknown nested key": (dict(SHORT, controller={"robust": {"r9": 1.0}}),
+                           "controller.robust.r9"),
+    "wrong type": (dict(SHORT, duration="abc"), "'duration'"),
+    "wrong type in a list": (dict(SHORT, command={"sinusoids": [
+        {"axis": "roll", "amplitude": 1.0, "frequency": 0.5},
+        {"axis": "z", "amplitude": "big", "frequency": 0.5}]}),
+        "command.sinusoids[1].amplitude"),
+    "negative duration": (dict(SHORT, duration=-1.0), "duration = -1.0"),
+    "command outside the workspace": (dict(SHORT, command={"sinusoids": [
+        {"axis": "z", "amplitude": 300.0, "frequency": 0.5}]}), "command: leg"),
+    "YAML syntax": ("duration: [1.5\n", "YAML syntax error at line"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_SCENARIOS))
+@pytest.mark.parametrize("command", ["simulate", "validate"])
+def test_bad_scenario_is_one_line_exit_2_nothing_written(case, command, tmp_path, capsys):
+    data, named = BAD_SCENARIOS[case]
+    path = write_scenario(tmp_path, data)
+    out = tmp_path / "out"
+    argv = [command, str(path)] + (["--out", str(out)] if command == "simulate" else [])
+    assert cli.main(argv) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith("stewart-drake: error: ") and named in lines[0]
+    assert "Traceback" not in captured.err + captured.out
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scenario.yaml"]
+
+
+def test_missing_scenario_file(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["simulate", str(tmp_path / "nope.yaml"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nope.yaml" in err and "no such file" in err
+    assert not out.exists()
+
+
+def test_metrics_window_beyond_the_run_is_a_user_error(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["simulate", "four_axis", "--duration", "0.5", "--out", str(out)]) == 2
+    assert "logging.metrics_start" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_bad_option_value_exits_2(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["simulate", "four_axis", "--duration", "-3"])
+    assert exit_info.value.code == 2
+    assert "must be > 0" in capsys.readouterr().err
+
+
+def test_installed_entry_point_reports_user_error_without_traceback(tmp_path):
+    exe = shutil.which("stewart-drake")
+    argv = [exe] if exe else [sys.executable, "-m", "stewart_drake.cli"]
+    path = write_scenario(tmp_path, dict(SHORT, duration="abc"))
+    done = subprocess.run(argv + ["validate", str(path)], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        f"stewart-drake: error: scenario file {str(path)!r} is invalid: key 'duration': "
+        "could not convert string to float: 'abc'"]
+
+
+def test_validate_ok(tmp_path, capsys):
+    assert cli.main(["validate", str(write_scenario(tmp_path, SHORT)),
+                     "--controller", "PID"]) == 0
+    assert capsys.readouterr().out.startswith("OK: ")
+
+
+def test_simulate_writes_logs_summary_and_scenario(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["simulate", str(write_scenario(tmp_path, SHORT)), "--controller",
+                     "NCFFC", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "completed" in printed and "roll" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["controller"] == "NCFFC"
+    logs = np.load(out / "logs.npz")
+    assert logs["time"][-1] == pytest.approx(1.5, abs=0.004)
+    assert logs["pose"].shape == (len(logs["time"]), 6)
+    # The roll command (2 deg) shows in the true pose: the run really tracked it.
+    assert np.degrees(np.ptp(logs["pose"][:, 3])) > 2.0
+    again = load_scenario(out / "scenario.yaml")  # what was run, loadable as a scenario
+    assert again.duration == 1.5 and again.controller.kind == "NCFFC"
+    assert sorted(p.name for p in out.iterdir()) == ["logs.npz", "scenario.yaml",
+                                                     "summary.json"]
+
+
+def test_diverging_run_keeps_its_logs_and_status(tmp_path, capsys):
+    """A Kv 100 times the paper's passes Lemma 3.1 (it is still symmetric positive definite)
+    but makes the 3 ms loop unstable: the run stops as diverged, exit code 1."""
+    kv = (100 * np.array(PAPER_KV)).tolist()
+    path = write_scenario(tmp_path, dict(SHORT, controller={"kind": "NCFFC",
+                                                            "task_space": {"Kv": kv}}))
+    out = tmp_path / "run"
+    assert cli.main(["simulate", str(path), "--out", str(out)]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "diverged" and summary["simulated_time_s"] < 1.5
+    assert "diverged" in capsys.readouterr().out
+    assert len(np.load(out / "logs.npz")["time"]) >= 1
+
+
+def test_diagram_dot(tmp_path, capsys):
+    target = tmp_path / "loop.dot"
+    assert cli.main(["diagram", "--out", str(target)]) == 0
+    text = target.read_text()
+    assert text.lstrip().startswith("digraph") and "estimator" in text
+
+
+def test_diagram_rejects_unknown_format(tmp_path, capsys):
+    assert cli.main(["diagram", "--out", str(tmp_path / "loop.jpg")]) == 2
+    assert "--out" in capsys.readouterr().err and not (tmp_path / "loop.jpg").exists()
+
+
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_redraws_on_a_terminal_and_stays_short_elsewhere():
+    log, tty = io.StringIO(), _Tty()
+    for stream in (log, tty):
+        bar = cli.ProgressBar(10, "run", stream=stream)
+        for k in range(1, 11):
+            bar.update(k, note="a run finished" if k == 10 else "")
+        bar.close()
+    assert log.getvalue().count("\n") == 1 and "10.0/10" in log.getvalue()
+    assert tty.getvalue().count("\r") == 10 and tty.getvalue().endswith("\n")
+    assert "[" + "#" * 28 + "]" in tty.getvalue()
+
+
+def test_diagram_without_graphviz_writes_the_dot_file_and_says_so(tmp_path, capsys,
+                                                                    monkeypatch):
+    monkeypatch.setattr(cli.shutil, "which", lambda name: None)
+    assert cli.main(["diagram", "--out", str(tmp_path / "loop.svg")]) == 1
+    assert "'dot' program is not installed" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["loop.dot"]
+
+
+@pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz's dot is not installed")
+def test_diagram_svg(tmp_path, capsys):
+    target = tmp_path / "loop.svg"
+    assert cli.main(["diagram", "--out", str(target)]) == 0
+    text = target.read_text()
+    assert "<svg" in text and "estimator" in text

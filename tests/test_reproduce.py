@@ -1,0 +1,138 @@
+"""The main job on short runs: report.json's shape, the figures, report.md's table; and the
+report's reading, checked on made-up numbers whose ranking is known."""
+
+from __future__ import annotations
+
+import json
+import copy
+
+import matplotlib.image as mpimg
+import pytest
+
+from stewart_drake import cli, report
+from stewart_drake.gains import CONTROLLER_KINDS, ControllerConfig
+
+FIGURES = ["fig05_estimator_check.png", "fig06_angular_rate_check.png",
+           "fig07_pid_vs_pidffc.png", "fig08_roll_PIDFFC.png", "fig09_roll_NCFFC.png",
+           "fig10_roll_RNTC.png", "fig11_four_axis_PIDFFC.png", "fig12_four_axis_NCFFC.png",
+           "fig13_four_axis_RNTC.png", "fig14_max_errors.png"]
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce") / "out"
+    code = cli.main(["reproduce", "--out", str(out), "--duration", "1.0", "--metrics-start",
+                     "0.5", "--jobs", "2", "--no-html"])
+    return code, out
+
+
+def test_reproduce_exits_zero_and_writes_everything(reproduced):
+    code, out = reproduced
+    assert code == 0
+    assert {p.name for p in out.iterdir()} == set(FIGURES) | {"report.json", "report.md",
+                                                              "runs"}
+    assert len(list((out / "runs").iterdir())) == 8
+
+
+def test_report_json_shape(reproduced):
+    _, out = reproduced
+    data = json.loads((out / "report.json").read_text())
+    for experiment in ("four_axis", "single_axis_roll"):
+        runs = data["experiments"][experiment]
+        assert set(runs) == set(CONTROLLER_KINDS)
+        for entry in runs.values():
+            assert entry["status"] == "completed"
+            assert 0 < entry["max_translation_mm"] < 50 and 0 < entry["max_rotation_deg"] < 20
+    assert data["checks"]["estimator_check"]["max_percent_of_home_length"] >= 0
+    assert set(data["checks"]["angular_rate_check"]["error_deg_s"]["roll"]) == {"max", "rms"}
+    assert data["settings"]["duration_s"]["four_axis_RNTC"] == 1.0
+    assert data["all_completed"] is True and data["reading"]
+
+
+def test_figures_are_images(reproduced):
+    _, out = reproduced
+    for name in FIGURES:
+        image = mpimg.imread(out / name)
+        assert image.ndim == 3 and image.shape[0] > 300 and image.shape[1] > 500
+        assert image[..., :3].std() > 0.05  # something is drawn
+
+
+def test_report_md_has_the_table(reproduced):
+    _, out = reproduced
+    text = (out / "report.md").read_text()
+    assert "| experiment | controller | status | max transl. (mm) | paper (mm)" in text
+    for experiment in ("four_axis", "single_axis_roll"):
+        for kind in CONTROLLER_KINDS:
+            assert f"| {experiment} | {kind} | completed |" in text
+    assert "| four_axis | RNTC | completed |" in text and "| < 0.4 |" in text
+    assert "## Reading" in text
+
+
+def test_reproduce_user_error_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["reproduce", "--out", str(out), "--duration", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "logging.metrics_start" in err
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------------------------------
+# The reading on made-up numbers
+# ---------------------------------------------------------------------------------------
+def _summary(mm: float, deg: float, roll: float | None = None) -> dict:
+    tracking = {d: {"max": mm, "rms": mm / 3} for d in ("x", "y", "z")}
+    tracking.update({d: {"max": deg, "rms": deg / 3} for d in ("roll", "pitch", "yaw")})
+    if roll is not None:
+        tracking["roll"] = {"max": roll, "rms": roll / 3}
+    return {"status": "completed", "max_translation_mm": mm, "max_rotation_deg": deg,
+            "tracking": tracking, "max_force_n": 100.0}
+
+
+def _data(four_axis: dict, roll: dict) -> dict:
+    summaries = {"four_axis": {c: _summary(*v) for c, v in four_axis.items()},
+                 "single_axis_roll": {c: _summary(*v) for c, v in roll.items()}}
+    configs = {k: ControllerConfig(kind=k) for k in CONTROLLER_KINDS}
+    return report.build(summaries, {}, configs, {"duration_s": {"a": 5.0},
+                                                 "metrics_start_s": {"a": 1.0},
+                                                 "jobs": 1, "runs_wall_time_s": 1.0}, [])
+
+
+PAPER_LIKE = {"RNTC": (0.3, 0.2), "NCFFC": (0.6, 0.5), "PIDFFC": (1.2, 2.0), "PID": (3, 3)}
+
+
+def test_reading_states_a_reproduced_ranking_and_its_ratios():
+    data = _data(PAPER_LIKE, {"RNTC": (0.1, 0.1, 0.12), "NCFFC": (0.2, 0.2, 0.11),
+                              "PIDFFC": (0.4, 0.3, 0.1), "PID": (1, 1, 1)})
+    assert data["ranking"]["four_axis"]["max_translation_mm"]["reproduces"] is True
+    assert data["ranking"]["four_axis"]["max_translation_mm"]["NCFFC_over_RNTC"] == \
+        pytest.approx(2.0)
+    text = " ".join(data["reading"])
+    assert "four-axis (Figs. 11-13), max translational error: the simulation reproduces" \
+        in text.replace("Four-axis", "four-axis")
+    assert "NCFFC/RNTC = 2x" in text and "does NOT" not in text
+    assert "Four-axis RNTC meets the paper's bounds" in text
+    assert "matches the paper's 'slightly worse along the command direction'" in text
+    comparison = data["paper_comparison"]["four_axis"]
+    assert all(m["satisfies_paper_statement"] for c in comparison.values()
+               for m in c.values())
+
+
+def test_reading_states_a_broken_ranking_and_a_missed_bound():
+    four = dict(PAPER_LIKE, RNTC=(0.7, 0.2), PIDFFC=(0.5, 2.0))  # PIDFFC < NCFFC < RNTC
+    data = _data(four, {"RNTC": (0.1, 0.1, 0.1), "NCFFC": (0.2, 0.2, 0.2),
+                        "PIDFFC": (0.4, 0.3, 0.3), "PID": (1, 1, 1)})
+    rank = data["ranking"]["four_axis"]["max_translation_mm"]
+    assert rank["reproduces"] is False and rank["order"] == ["PIDFFC", "NCFFC", "RNTC"]
+    text = " ".join(data["reading"])
+    assert "does NOT reproduce" in text and "PIDFFC < NCFFC < RNTC" in text
+    assert "Four-axis RNTC misses the paper's bound on the translational error" in text
+    assert "integral action" in text  # PIDFFC ahead of a task-space law
+    assert "also the best" in text  # RNTC best along roll, unlike the paper
+
+
+def test_reading_reports_runs_that_failed():
+    data = _data(PAPER_LIKE, PAPER_LIKE)
+    broken = copy.deepcopy(data)
+    broken["failed_runs"] = ["four_axis/PID"]
+    assert "four_axis/PID" in report.reading(broken)[-1]
+    assert report.markdown(data).count("| four_axis |") == 4
