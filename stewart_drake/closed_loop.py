@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from .commands import TaskSpaceCommand, trajectory
 from .controllers import make_controller
@@ -56,6 +56,7 @@ class ClosedLoop:
     controller: object
     trajectory: object
     loggers: dict = field(default_factory=dict)
+    log_sizes: dict = field(default_factory=dict)  # logged signal -> its size
     visualizer: object = None  # MeshcatVisualizer, when built with a Meshcat
     meshcat: object = None
 
@@ -88,14 +89,17 @@ class ClosedLoop:
         log at t_k holds what it output during [t_{k-1}, t_k); those signals are moved one
         row earlier (their last row repeats). The plant's truth is continuous and exact.
         """
-        out = {}
-        for name, logger in self.loggers.items():
-            log = logger.FindLog(root_context)
-            out["time"] = log.sample_times().copy()
-            data = log.data().T.copy()
-            if LOGGED[name][0] != "truth" and len(data) > 1:
-                data = np.vstack([data[1:], data[-1:]])
-            out[name] = data
+        log = self.loggers["all"].FindLog(root_context)
+        out = {"time": log.sample_times().copy()}
+        data = log.data().T
+        start = 0
+        for name, (part, port) in LOGGED.items():
+            size = self.log_sizes[name]
+            signal = data[:, start:start + size].copy()
+            start += size
+            if part != "truth" and len(signal) > 1:
+                signal = np.vstack([signal[1:], signal[-1:]])
+            out[name] = signal
         return out
 
 
@@ -129,16 +133,21 @@ def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
     builder.Connect(controller.GetOutputPort("force"), platform.force_input)
     parts = dict(command=command, truth=truth, sensor=sensor, gyro=gyro, estimator=estimator,
                  controller=controller)
-    loggers = {}
-    for name, (part, port) in LOGGED.items():
-        logger = LogVectorOutput(parts[part].GetOutputPort(port), builder,
-                                 scenario.logging.period)
-        logger.set_name(f"log_{name}")
-        loggers[name] = logger
+    # One logger for everything (a Multiplexer in front): every extra logger would cost
+    # the simulator per integrator step, not per sample.
+    ports = [parts[part].GetOutputPort(port) for part, port in LOGGED.values()]
+    mux = builder.AddNamedSystem("log_mux", Multiplexer([p.size() for p in ports]))
+    for i, port in enumerate(ports):
+        builder.Connect(port, mux.get_input_port(i))
+    logger = LogVectorOutput(mux.get_output_port(0), builder, scenario.logging.period)
+    logger.set_name("logger")
+    loggers = {"all": logger}
+    log_sizes = {name: port.size() for name, port in zip(LOGGED, ports)}
     visualizer = None
     if meshcat is not None:
         visualizer = add_visualizer(builder, platform.scene_graph, meshcat)
     diagram = builder.Build()
     diagram.set_name(f"stewart_closed_loop_{scenario.controller.kind}")
     return ClosedLoop(scenario, diagram, platform, command, sensor, gyro, estimator,
-                      controller, traj, loggers, visualizer, meshcat)
+                      controller, traj, loggers=loggers, log_sizes=log_sizes,
+                      visualizer=visualizer, meshcat=meshcat)
