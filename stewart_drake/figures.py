@@ -13,19 +13,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .kinematics import euler_rate_matrix, rotation_matrix  # noqa: E402
 from .metrics import DOF, TO_REPORT_UNITS  # noqa: E402
 
 UNITS = ("mm", "mm", "mm", "deg", "deg", "deg")
 DPI = 110
-
-
-def body_rates(q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
-    """Body angular velocity ``omega_U = R^T E(eta) eta_dot`` (N, 3) of poses and pose rates
-    (N, 6): what a rate gyro on the top plate measures (SPEC section 1)."""
-    eta = q[:, 3:]
-    return np.einsum("nji,njk,nk->ni", rotation_matrix(eta), euler_rate_matrix(eta),
-                     qdot[:, 3:])
 
 
 def _finish(fig, path) -> Path:

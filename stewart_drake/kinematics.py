@@ -89,6 +89,14 @@ def jacobian(geometry: PlatformGeometry, q) -> np.ndarray:
     return J
 
 
+def body_angular_velocity(eta, eta_dot) -> np.ndarray:
+    """omega_U = R_LU^T E(eta) eta_dot, what a rate gyro on the plate reads (SPEC 1);
+    batched over leading dimensions."""
+    eta = np.asarray(eta, dtype=float)
+    return np.einsum("...ji,...jk,...k->...i", rotation_matrix(eta), euler_rate_matrix(eta),
+                     np.asarray(eta_dot, dtype=float))
+
+
 def body_rates_to_euler_rates(eta, omega_L) -> np.ndarray:
     """eta_dot = E(eta)^-1 omega_L (SPEC section 1)."""
     return np.linalg.solve(euler_rate_matrix(eta), np.asarray(omega_L, dtype=float))

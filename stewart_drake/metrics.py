@@ -6,7 +6,7 @@ from ``logging.metrics_start`` on (after the command's fade-in).
 
 import numpy as np
 
-from .kinematics import euler_rate_matrix, inverse_kinematics, rotation_matrix
+from .kinematics import body_angular_velocity, inverse_kinematics
 
 DOF = ("x", "y", "z", "roll", "pitch", "yaw")
 #: SI -> report units: mm for the translations, deg for the rotations.
@@ -38,10 +38,7 @@ def summarize(logs: dict, trajectory, geometry, metrics_start: float) -> dict:
     ik_error = inverse_kinematics(geometry, logs["q_hat"][window]) - logs["measured_lengths"][
         window]
     # Fig. 6: the estimate's body rates against the rate gyro (deg/s).
-    q_hat, qdot_hat = logs["q_hat"][window], logs["qdot_hat"][window]
-    eta = q_hat[:, 3:]
-    omega_hat = np.einsum("nji,njk,nk->ni", rotation_matrix(eta), euler_rate_matrix(eta),
-                          qdot_hat[:, 3:])  # omega_U = R^T E eta_dot
+    omega_hat = body_angular_velocity(logs["q_hat"][window, 3:], logs["qdot_hat"][window, 3:])
     gyro_error = np.degrees(omega_hat - logs["gyro"][window])
     return {
         "samples": int(window.sum()),

@@ -139,6 +139,7 @@ def save_results(result: RunResult, out_dir, replay_html: str | None = None) -> 
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    tmp.chmod(0o755)  # mkdtemp makes it private; results are for everyone to read
     try:
         np.savez_compressed(tmp / "logs.npz", **result.logs)
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")

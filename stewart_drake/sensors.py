@@ -23,7 +23,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from .errors import require
-from .kinematics import euler_rate_matrix, rotation_matrix
+from .kinematics import body_angular_velocity
 from .sampled import SAMPLE_PERIOD
 
 #: Rows of the seeded noise table; the noise sequence repeats after this many samples.
@@ -159,11 +159,6 @@ class LengthSensor(_SampleAndHoldSensor):
 
     def _digitise(self, value: np.ndarray) -> np.ndarray:
         return quantise(value, self._resolution)
-
-
-def body_angular_velocity(eta, eta_dot) -> np.ndarray:
-    """``omega_U = R_LU^T E(eta) eta_dot`` (SPEC section 1)."""
-    return rotation_matrix(eta).T @ (euler_rate_matrix(eta) @ np.asarray(eta_dot, float))
 
 
 class RateGyro(_SampleAndHoldSensor):
