@@ -21,7 +21,8 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
+from pydrake.geometry import Cylinder
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces, SpatialInertia
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 
@@ -45,6 +46,11 @@ class PlantConfig:
     bushing_damping: float = 500.0  # N s/m
     discrete_time_step: float = 1e-3  # s, ball_constraint only
     model_file: str = ""  # empty: the model generated from the geometry
+    # A payload rigidly fixed on the plate, known to the plant only (the controllers'
+    # nominal model keeps the bare plate): a solid cylinder of radius 0.12 m whose centre
+    # of mass is payload_height above the plate.
+    payload_mass: float = 0.0  # kg
+    payload_height: float = 0.1  # m
     friction: FrictionConfig = field(default_factory=FrictionConfig)
     end_stops: EndStopConfig = field(default_factory=EndStopConfig)
 
@@ -57,6 +63,10 @@ class PlantConfig:
         require(1e-5 <= self.discrete_time_step <= 1e-2, f"{prefix}.discrete_time_step",
                 self.discrete_time_step, "[1e-5, 1e-2] s")
         self.bushing  # validates the bushing parameters
+        require(math.isfinite(self.payload_mass) and 0.0 <= self.payload_mass <= 200.0,
+                f"{prefix}.payload_mass", self.payload_mass, "[0, 200] kg")
+        require(math.isfinite(self.payload_height) and 0.01 <= self.payload_height <= 0.5,
+                f"{prefix}.payload_height", self.payload_height, "[0.01, 0.5] m")
         self.friction.validate(f"{prefix}.friction")
         self.end_stops.validate(f"{prefix}.end_stops")
 
@@ -379,6 +389,8 @@ def add_stewart_platform(builder: DiagramBuilder, geometry: PlatformGeometry = N
     viscous = config.friction.viscous_array
     for joint, b in zip(prismatic, viscous):
         joint.set_default_damping(float(b))
+    if config.payload_mass > 0:
+        _add_payload(plant, scene_graph, model, config)
     plant.Finalize()
     platform = StewartPlatform(geometry, config, plant, scene_graph,
                                universal_joints=universal, prismatic_joints=prismatic,
@@ -410,6 +422,22 @@ def cylinder_force_element(platform):
                                    platform.leg_position_indices,
                                    platform.leg_velocity_indices, nq, nv,
                                    length_offset=g.home_length)
+
+
+PAYLOAD_RADIUS = 0.12  # m
+
+
+def _add_payload(plant, scene_graph, model, config: PlantConfig) -> None:
+    """Weld the payload (see PlantConfig) onto the top plate, with illustration geometry."""
+    height = 2.0 * config.payload_height
+    inertia = SpatialInertia.SolidCylinderWithMass(config.payload_mass, PAYLOAD_RADIUS,
+                                                   height, [0.0, 0.0, 1.0])
+    payload = plant.AddRigidBody("payload", model, inertia)
+    plate = plant.GetBodyByName("top_plate", model)
+    plant.WeldFrames(plate.body_frame(), payload.body_frame(),
+                     RigidTransform([0.0, 0.0, config.payload_height]))
+    plant.RegisterVisualGeometry(payload, RigidTransform(), Cylinder(PAYLOAD_RADIUS, height),
+                                 "payload", [0.3, 0.6, 0.3, 1.0])
 
 
 def _check_model_against_geometry(platform: StewartPlatform) -> None:

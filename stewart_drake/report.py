@@ -27,7 +27,8 @@ BIAS_RATIO = 0.8
 MEASURES = {"max_translation_mm": ("translational", "mm"),
             "max_rotation_deg": ("rotational", "deg")}
 TITLES = {"single_axis_roll": "single-axis roll (Figs. 8-10)",
-          "four_axis": "four-axis (Figs. 11-13)"}
+          "four_axis": "four-axis (Figs. 11-13)",
+          "four_axis_payload": "four-axis with an unmodelled 12 kg payload (beyond the paper)"}
 #: What the simulated plant leaves out or adds compared with the hardware (SPEC 2, 3, 6).
 SIMULATION_DIFFERENCES = (
     "the simulated plant has exactly the geometry the controllers use and no amplifier or "
@@ -316,6 +317,42 @@ def _check_sentences(checks: dict) -> list[str]:
     return out
 
 
+def _payload_sentences(data: dict) -> list[str]:
+    """Beyond the paper: how much each controller degrades under the unmodelled payload."""
+    base = data["experiments"].get("four_axis")
+    loaded = data["experiments"].get("four_axis_payload")
+    if not base or not loaded:
+        return []
+    parts, ratios = [], {}
+    for c in loaded:
+        if c not in base:
+            continue
+        t0, t1 = base[c]["max_translation_mm"], loaded[c]["max_translation_mm"]
+        r0, r1 = base[c]["max_rotation_deg"], loaded[c]["max_rotation_deg"]
+        ratios[c] = (t1 / t0 if t0 > 0 else math.inf, r1 / r0 if r0 > 0 else math.inf)
+        parts.append(f"{c} {_fmt(t1)} mm / {_fmt(r1)} deg ({_fmt(ratios[c][0], 2)}x / "
+                     f"{_fmt(ratios[c][1], 2)}x of its unloaded errors)")
+    out = ["Beyond the paper, a 12 kg payload that only the plant knows (half the plate's "
+           "mass): " + "; ".join(parts) + "."]
+    if "RNTC" in ratios and "NCFFC" in ratios:
+        rntc, ncffc = loaded["RNTC"], loaded["NCFFC"]
+        verdicts = []
+        for measure, name in (("max_translation_mm", "translation"),
+                              ("max_rotation_deg", "rotation")):
+            ratio = ncffc[measure] / rntc[measure] if rntc[measure] > 0 else math.inf
+            verdicts.append(f"{name}: " + ("RNTC ahead" if ratio > 1.05 else
+                                           "NCFFC ahead" if ratio < 1 / 1.05 else "a tie")
+                            + f" (NCFFC/RNTC = {_fmt(ratio, 2)}x)")
+        out.append("Under the payload, RNTC against NCFFC, " + "; ".join(verdicts) + ".")
+    if "PIDFFC" in loaded and "RNTC" in loaded and (
+            loaded["PIDFFC"]["max_translation_mm"] < loaded["RNTC"]["max_translation_mm"]):
+        out.append("The payload's weight is a static load: PIDFFC's integral action removes "
+                   "its offset, while the task-space laws (PD plus a robust term bounded for "
+                   "stability at 3 ms, docs/robust_term.md) keep a heave offset of about "
+                   "weight / Kp_z; that is where a task-space integral term would pay off.")
+    return out
+
+
 def reading(data: dict) -> list[str]:
     """The report's reading, one sentence per finding, from ``data`` alone."""
     out = []
@@ -330,6 +367,7 @@ def reading(data: dict) -> list[str]:
     out += _inversion_reasons(data)
     out += _bias_sentences(data)
     out += _check_sentences(data["checks"])
+    out += _payload_sentences(data)
     if data["failed_runs"]:
         out.append("Runs that did not complete (their numbers cover only what was logged): "
                    + ", ".join(data["failed_runs"]) + ".")

@@ -33,7 +33,7 @@ from .metrics import tracking_error
 from .runner import run_scenario
 from .scenarios import SCENARIO_DIR, Scenario, load_scenario
 
-EXPERIMENTS = ("single_axis_roll", "four_axis")
+EXPERIMENTS = ("single_axis_roll", "four_axis", "four_axis_payload")
 #: The run whose Meshcat animation is saved as a self-contained replay.html.
 HTML_REPLAY_RUN = ("four_axis", "RNTC")
 DEFAULT_OUT = Path("results") / "reproduce"

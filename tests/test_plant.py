@@ -258,3 +258,17 @@ def test_config_edited_after_construction_is_caught_by_validate():
     config.friction.coulomb[2] = 5000.0
     with pytest.raises(ConfigurationError, match=r"plant\.friction\.coulomb\[2\]"):
         config.validate()
+
+
+def test_payload_adds_its_weight_to_the_static_balance(geometry):
+    """A payload welded on the plate (plant only): at home, by symmetry, each cylinder
+    carries a sixth of its weight divided by the legs' vertical direction cosine."""
+    forces = {}
+    for mass in (0.0, 12.0):
+        diagram, platform = build_platform_diagram(geometry, PlantConfig(payload_mass=mass))
+        plant_context = platform.plant.GetMyMutableContextFromRoot(
+            diagram.CreateDefaultContext())
+        forces[mass] = platform.static_balance(plant_context, geometry.home_pose)
+    cosine = geometry.home_height / geometry.home_length
+    np.testing.assert_allclose(forces[12.0] - forces[0.0], 12.0 * GRAVITY / 6 / cosine,
+                               rtol=1e-6)

@@ -9,7 +9,7 @@ import copy
 import matplotlib.image as mpimg
 import pytest
 
-from stewart_drake import cli, report
+from stewart_drake import cli, report, reproduce
 from stewart_drake.gains import CONTROLLER_KINDS, ControllerConfig
 
 FIGURES = ["fig05_estimator_check.png", "fig06_angular_rate_check.png",
@@ -31,7 +31,8 @@ def test_reproduce_exits_zero_and_writes_everything(reproduced):
     assert code == 0
     assert {p.name for p in out.iterdir()} == set(FIGURES) | {"report.json", "report.md",
                                                               "runs"}
-    assert len(list((out / "runs").iterdir())) == 8
+    runs = {p.name for p in (out / "runs").iterdir()}
+    assert runs == {f"{e}_{c}" for e in reproduce.EXPERIMENTS for c in CONTROLLER_KINDS}
 
 
 def test_report_json_shape(reproduced):
