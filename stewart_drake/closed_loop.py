@@ -103,10 +103,15 @@ class ClosedLoop:
         return out
 
 
-def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
+def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> ClosedLoop:
     """Assemble the diagram of ``scenario`` (validated first). ``meshcat``: a
     ``pydrake.geometry.Meshcat`` to draw the platform in (illustration geometry, at
-    :data:`.visualization.REPLAY_FPS`; see :func:`.visualization.add_visualizer`)."""
+    :data:`.visualization.REPLAY_FPS`; see :func:`.visualization.add_visualizer`).
+
+    ``controller``: a system to use instead of ``scenario.controller`` (e.g. your own
+    :class:`.controllers.ForceController`): it must have the input ``reference`` and any
+    of ``q_hat``, ``qdot_hat``, ``lengths_hat``, ``length_rates_hat``, and the outputs of
+    :data:`.controllers.OUTPUTS` (``force``, ``saturated``, ...)."""
     scenario.validate()
     g = scenario.geometry
     builder = DiagramBuilder()
@@ -119,7 +124,8 @@ def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
     gyro = builder.AddNamedSystem("rate_gyro", RateGyro(scenario.rate_gyro))
     estimator = builder.AddNamedSystem("estimator", PoseEstimator(
         g, scenario.estimator, initial_pose=q0))
-    controller = builder.AddSystem(make_controller(scenario.controller, g))
+    controller = builder.AddSystem(make_controller(scenario.controller, g)
+                                   if controller is None else controller)
     truth = platform.truth
     builder.Connect(truth.GetOutputPort("leg_lengths"), sensor.GetInputPort("true_lengths"))
     builder.Connect(truth.GetOutputPort("task_pose"), gyro.GetInputPort("task_pose"))

@@ -84,6 +84,10 @@ class ForceController(SampledSystem):
             self._declare_sampled_output(name, size)
 
     # -- shared pieces ----------------------------------------------------------------
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J(q) (SPEC section 1) by the kinematics' fast single-pose path."""
+        return self._kinematics.residual_and_jacobian(q, _ZEROS6)[1]
+
     def desired_leg_motion(self, q_d: np.ndarray, qdot_d: np.ndarray):
         """``l_d = IK(q_d)`` and ``ldot_d = J(q_d) qdot_d`` from one kinematics call."""
         l_d, J_d = self._kinematics.residual_and_jacobian(q_d, _ZEROS6)
@@ -185,8 +189,7 @@ class TaskSpaceController(ForceController):
         v2, w2_norm = self.robust_term(q_err, qdot_err, s)
         tau = (G0 + M0 @ (qddot_d - S * qdot_err) + C0 @ (qdot_d - S * q_err)
                - self._Kp @ q_err - self._Kv @ qdot_err + v2)
-        _, J_e = self._kinematics.residual_and_jacobian(q, _ZEROS6)
-        force = solve_transposed(J_e, tau)
+        force = solve_transposed(self.jacobian(q), tau)
         if force is not None and self._ff is not None:
             force = force + self.friction_feed_forward(self.desired_leg_motion(q_d, qdot_d)[1])
         return force, s, w2_norm, v2, None

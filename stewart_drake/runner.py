@@ -82,8 +82,10 @@ def _divergence_monitor(loop: ClosedLoop, tripped: list):
 
 
 def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
-                 html_replay: bool | None = None) -> RunResult:
+                 html_replay: bool | None = None, controller=None) -> RunResult:
     """Simulate ``scenario`` (validated first: a ConfigurationError leaves nothing written).
+
+    ``controller`` replaces the scenario's controller (see :func:`.build_closed_loop`).
 
     ``progress(t, duration)`` is called every 0.1 s of simulated time. ``meshcat`` shows
     the run live; ``html_replay`` (default: ``scenario.logging.save_html_replay``) also
@@ -94,7 +96,7 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
     if html_replay and not live:
         scenario.validate()  # a bad scenario starts no server
         meshcat = start_meshcat(verbose=False)
-    loop = build_closed_loop(scenario, meshcat=meshcat)
+    loop = build_closed_loop(scenario, meshcat=meshcat, controller=controller)
     simulator = Simulator(loop.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
@@ -121,7 +123,7 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
     logs = loop.logs(context)
     summary = summarize(logs, loop.trajectory, scenario.geometry,
                         scenario.logging.metrics_start)
-    summary.update(status=status, message=message, controller=scenario.controller.kind,
+    summary.update(status=status, message=message, controller=loop.controller.get_name(),
                    scenario=scenario.name, simulated_time_s=float(context.get_time()),
                    wall_time_s=wall,
                    realtime_factor=float(context.get_time() / wall) if wall > 0 else math.nan)
