@@ -39,7 +39,7 @@ class BushingParameters:
     load (the loop error goes as force / k: 1e7 N/m keeps it near 0.01 mm for 100 N), and
     ``lateral_stiffness`` across it, where only the legs' own weight and inertia load the
     joint (about 10 N). The softer lateral spring moves the legs' sideways mode from about
-    4300 to 2400 rad/s, well inside the stability limit of the fixed-step integrator.
+    4300 to 2400 rad/s, inside the stability limit of the 0.5 ms fixed-step integrator.
     """
 
     stiffness: float = 1e7

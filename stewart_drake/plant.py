@@ -80,20 +80,22 @@ class PlantConfig:
         return 0.0 if self.closure == "bushing" else self.discrete_time_step
 
 
-#: Fixed step of the default integrator: 8 steps per 3 ms sample, 0.375 ms. The bushings'
-#: stiffest mode (legs swinging laterally against k = 1e7 N/m, about 4300 rad/s) bounds a
-#: semi-explicit Euler step at 2 / 4300 = 0.46 ms.
-DEFAULT_STEP = 0.003 / 8
+#: Fixed step of the default integrator: 6 steps per 3 ms sample, 0.5 ms. The stiffest
+#: modes (the legs swinging sideways against the bushings' lateral spring, about 2400 rad/s,
+#: damping ratio 0.2) bound a semi-explicit Euler step near 0.65 ms; 0.6 ms already fails
+#: in the stress runs of tests/test_plant.py (steps into both end stops), 0.5 ms passes.
+DEFAULT_STEP = 0.003 / 6
 
 
 def default_simulator_config(config: PlantConfig = None) -> SimulatorConfig:
     """Integrator settings chosen by measurement (benchmarks/plant_benchmark.py).
 
-    Bushing plant: fixed-step ``semi_explicit_euler`` at 0.375 ms, one derivative
-    evaluation per step; against ``radau3`` at accuracy 1e-6 it moves the plate by less
-    than 1 um on the paper's commands and runs several times faster than ``radau3`` at
-    1e-3 (whose finite-difference Jacobians cost 56 evaluations each). The discrete SAP
-    plant has no continuous state to integrate.
+    Bushing plant: fixed-step ``semi_explicit_euler`` at 0.5 ms, one derivative
+    evaluation per step. Against ``radau3`` at accuracy 1e-6 the plate pose differs by
+    about 1e-6 m / 1e-5 rad on the paper's commands (tests/test_plant.py), and it runs
+    about twice as fast as ``radau3`` at 1e-3, whose finite-difference Jacobians cost 56
+    derivative evaluations each (benchmarks/plant_benchmark.py). The discrete SAP plant
+    has no continuous state to integrate.
     """
     config = PlantConfig() if config is None else config
     if config.closure == "bushing":

@@ -52,7 +52,7 @@ def _divergence_monitor(loop: ClosedLoop, tripped: list):
     """A Simulator monitor that stops the run on a NaN state or a tracking error past
     DIVERGENCE_LIMITS; it appends its reason to ``tripped`` so the run is marked diverged.
 
-    The Simulator calls it after every integrator step (0.375 ms); it looks once per
+    The Simulator calls it after every integrator step (0.5 ms); it looks once per
     sample period (3 ms), soon enough and off the hot path.
     """
     plant, truth = loop.platform.plant, loop.platform.truth
