@@ -141,17 +141,6 @@ def cmd_validate(args) -> int:
     return 0
 
 
-def _start_meshcat():
-    try:
-        from . import visualization
-        start = getattr(visualization, "start_meshcat", None)
-    except ImportError:
-        start = None
-    if start is None:
-        from pydrake.geometry import StartMeshcat as start
-    return start()
-
-
 def cmd_simulate(args) -> int:
     from .runner import run_scenario
     _, scenario = _load(args)  # every check before anything is created
@@ -159,8 +148,8 @@ def cmd_simulate(args) -> int:
         f"{scenario.name}_{scenario.controller.kind}")
     meshcat = None
     if args.meshcat:
-        meshcat = _start_meshcat()
-        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        from .visualization import start_meshcat
+        meshcat = start_meshcat()  # prints its URL
         if scenario.simulator.target_realtime_rate <= 0:
             scenario.simulator.target_realtime_rate = 1.0  # watchable
     bar = ProgressBar(scenario.duration, f"{scenario.name} {scenario.controller.kind}")
@@ -299,7 +288,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigurationError, FileNotFoundError, IsADirectoryError, yaml.YAMLError) as error:
+    except (ConfigurationError, OSError, yaml.YAMLError) as error:
         message = " ".join(str(error).split())
         sys.stderr.write(f"{PROG}: error: {message}\n")
         return USER_ERROR

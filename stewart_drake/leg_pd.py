@@ -11,8 +11,11 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from .geometry import PlatformGeometry
-from .kinematics import inverse_kinematics, jacobian
+from .kinematics import _scalar_kinematics
 from .sampled import SAMPLE_PERIOD
+
+
+_ZEROS6 = np.zeros(6)
 
 
 class SampledLegPD(LeafSystem):
@@ -29,6 +32,7 @@ class SampledLegPD(LeafSystem):
                  kd: float = 2.0e3, feedforward=None, period: float = SAMPLE_PERIOD):
         super().__init__()
         self._g, self._reference = geometry, pose_reference
+        self._kinematics = _scalar_kinematics(geometry)
         self._kp, self._kd = kp, kd
         self._f0 = np.zeros(6) if feedforward is None else np.asarray(feedforward, float)
         self._limit = geometry.cylinder.effort_limit
@@ -40,8 +44,8 @@ class SampledLegPD(LeafSystem):
 
     def _update(self, context, discrete_state):
         q_d, qdot_d = self._reference(context.get_time())
-        l_d = inverse_kinematics(self._g, q_d)
-        ldot_d = jacobian(self._g, q_d) @ qdot_d
+        l_d, J_d = self._kinematics.residual_and_jacobian(q_d, _ZEROS6)
+        ldot_d = J_d @ qdot_d
         e = l_d - self.get_input_port(0).Eval(context)
         edot = ldot_d - self.get_input_port(1).Eval(context)
         f = np.clip(self._f0 + self._kp * e + self._kd * edot, -self._limit, self._limit)

@@ -28,7 +28,7 @@ MEASURES = {"max_translation_mm": ("translational", "mm"),
             "max_rotation_deg": ("rotational", "deg")}
 TITLES = {"single_axis_roll": "single-axis roll (Figs. 8-10)",
           "four_axis": "four-axis (Figs. 11-13)",
-          "four_axis_payload": "four-axis with an unmodelled 12 kg payload (beyond the paper)"}
+          "four_axis_payload": "four-axis with an unmodelled payload (beyond the paper)"}
 #: What the simulated plant leaves out or adds compared with the hardware (SPEC 2, 3, 6).
 SIMULATION_DIFFERENCES = (
     "the simulated plant has exactly the geometry the controllers use and no amplifier or "
@@ -319,33 +319,31 @@ def _check_sentences(checks: dict) -> list[str]:
 
 def _payload_sentences(data: dict) -> list[str]:
     """Beyond the paper: how much each controller degrades under the unmodelled payload."""
-    base = data["experiments"].get("four_axis")
-    loaded = data["experiments"].get("four_axis_payload")
-    if not base or not loaded:
+    base = data["experiments"].get("four_axis", {})
+    loaded = data["experiments"].get("four_axis_payload", {})
+    measures = ("max_translation_mm", "max_rotation_deg")
+    usable = [c for c in loaded if c in base
+              and all(_finite(run.get(m)) and run.get(m) > 0
+                      for run in (base[c], loaded[c]) for m in measures)]
+    if not usable:
         return []
-    parts, ratios = [], {}
-    for c in loaded:
-        if c not in base:
-            continue
-        t0, t1 = base[c]["max_translation_mm"], loaded[c]["max_translation_mm"]
-        r0, r1 = base[c]["max_rotation_deg"], loaded[c]["max_rotation_deg"]
-        ratios[c] = (t1 / t0 if t0 > 0 else math.inf, r1 / r0 if r0 > 0 else math.inf)
-        parts.append(f"{c} {_fmt(t1)} mm / {_fmt(r1)} deg ({_fmt(ratios[c][0], 2)}x / "
-                     f"{_fmt(ratios[c][1], 2)}x of its unloaded errors)")
-    out = ["Beyond the paper, a 12 kg payload that only the plant knows (half the plate's "
-           "mass): " + "; ".join(parts) + "."]
-    if "RNTC" in ratios and "NCFFC" in ratios:
-        rntc, ncffc = loaded["RNTC"], loaded["NCFFC"]
+    mass = data["settings"].get("payload_mass_kg")
+    parts = [f"{c} {_fmt(loaded[c][measures[0]])} mm / {_fmt(loaded[c][measures[1]])} deg "
+             f"({_fmt(loaded[c][measures[0]] / base[c][measures[0]], 2)}x / "
+             f"{_fmt(loaded[c][measures[1]] / base[c][measures[1]], 2)}x of its unloaded "
+             "errors)" for c in usable]
+    out = [f"Beyond the paper, a {_fmt(mass)} kg payload that only the plant knows: "
+           + "; ".join(parts) + "."]
+    if "RNTC" in usable and "NCFFC" in usable:
         verdicts = []
-        for measure, name in (("max_translation_mm", "translation"),
-                              ("max_rotation_deg", "rotation")):
-            ratio = ncffc[measure] / rntc[measure] if rntc[measure] > 0 else math.inf
+        for measure, name in zip(measures, ("translation", "rotation")):
+            ratio = loaded["NCFFC"][measure] / loaded["RNTC"][measure]
             verdicts.append(f"{name}: " + ("RNTC ahead" if ratio > 1.05 else
                                            "NCFFC ahead" if ratio < 1 / 1.05 else "a tie")
                             + f" (NCFFC/RNTC = {_fmt(ratio, 2)}x)")
         out.append("Under the payload, RNTC against NCFFC, " + "; ".join(verdicts) + ".")
-    if "PIDFFC" in loaded and "RNTC" in loaded and (
-            loaded["PIDFFC"]["max_translation_mm"] < loaded["RNTC"]["max_translation_mm"]):
+    if "PIDFFC" in usable and "RNTC" in usable and (
+            loaded["PIDFFC"][measures[0]] < loaded["RNTC"][measures[0]]):
         out.append("The payload's weight is a static load: PIDFFC's integral action removes "
                    "its offset, while the task-space laws (PD plus a robust term bounded for "
                    "stability at 3 ms, docs/robust_term.md) keep a heave offset of about "

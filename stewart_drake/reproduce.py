@@ -30,7 +30,7 @@ from .errors import require
 from .gains import CONTROLLER_KINDS
 from .kinematics import body_angular_velocity, inverse_kinematics
 from .metrics import tracking_error
-from .runner import run_scenario
+from .runner import check_output_dir, run_scenario
 from .scenarios import SCENARIO_DIR, Scenario, load_scenario
 
 EXPERIMENTS = ("single_axis_roll", "four_axis", "four_axis_payload")
@@ -156,6 +156,7 @@ def run_all(specs: list[RunSpec], runs_dir, jobs: int, on_run_done=None) -> list
 def _write_atomically(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
+        os.fchmod(fd, 0o644)  # mkstemp makes it private; a report is for everyone to read
         with os.fdopen(fd, "w") as f:
             f.write(text)
         os.replace(tmp, path)
@@ -271,7 +272,8 @@ def reproduce(out_dir=DEFAULT_OUT, jobs: int | None = None, duration: float | No
     require(isinstance(jobs, int) and jobs >= 1, "--jobs", jobs, "an integer >= 1")
     specs = plan(duration, metrics_start, html_replay)
     scenarios = {spec.key: spec.scenario() for spec in specs}  # validate every run first
-    out_dir = Path(out_dir)
+    out_dir = check_output_dir(out_dir)
+    out_dir.mkdir(exist_ok=True)
     start = time.perf_counter()
     results = run_all(specs, out_dir / "runs", min(jobs, len(specs)), on_run_done)
     wall = time.perf_counter() - start
@@ -279,7 +281,8 @@ def reproduce(out_dir=DEFAULT_OUT, jobs: int | None = None, duration: float | No
     drawn = draw_figures(outcomes, scenarios, out_dir)
     settings = {"duration_s": {k: s.duration for k, s in scenarios.items()},
                 "metrics_start_s": {k: s.logging.metrics_start for k, s in scenarios.items()},
-                "jobs": jobs, "runs_wall_time_s": wall}
+                "jobs": jobs, "runs_wall_time_s": wall,
+                "payload_mass_kg": scenarios["four_axis_payload_RNTC"].plant.payload_mass}
     summaries = {e: {c: dict(outcomes[(e, c)].summary, status=outcomes[(e, c)].status,
                              message=outcomes[(e, c)].message,
                              run_dir=os.path.relpath(outcomes[(e, c)].out_dir or

@@ -20,6 +20,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from .closed_loop import ClosedLoop, build_closed_loop
+from .errors import ConfigurationError, require
 from .metrics import summarize
 from .scenarios import Scenario, dump_scenario
 from .visualization import finish_recording, start_meshcat, start_recording
@@ -31,7 +32,8 @@ PROGRESS_INTERVAL = 0.1  # s of simulated time between progress callbacks
 
 @dataclass
 class RunResult:
-    """What a run produced. ``status``: ``completed``, ``diverged`` or ``failed``."""
+    """What a run produced. ``status``: ``completed``, ``diverged``, ``failed`` or
+    ``interrupted`` (Ctrl-C); all but the first keep what was logged until then."""
 
     scenario: Scenario
     status: str
@@ -92,6 +94,8 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
     records it and writes ``replay.html`` into ``out_dir``.
     """
     html_replay = scenario.logging.save_html_replay if html_replay is None else html_replay
+    if out_dir is not None:
+        check_output_dir(out_dir)
     live = meshcat is not None
     if html_replay and not live:
         scenario.validate()  # a bad scenario starts no server
@@ -115,15 +119,19 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
             simulator.AdvanceTo(t)
             if progress is not None:
                 progress(t, scenario.duration)
-    except RuntimeError as error:
+    except KeyboardInterrupt:
+        status, message = "interrupted", f"interrupted at t = {context.get_time():.4g} s"
+    except Exception as error:  # noqa: BLE001 - whatever stops the run, keep its logs
         text = " ".join(str(error).split())
         status = "diverged" if tripped or "NaN" in text else "failed"
-        message = f"diverged at t = {context.get_time():.4g} s: {tripped[0]}" if tripped else text
+        message = (f"diverged at t = {context.get_time():.4g} s: {tripped[0]}" if tripped
+                   else f"{type(error).__name__} at t = {context.get_time():.4g} s: {text}")
     wall = time.perf_counter() - start
     logs = loop.logs(context)
     summary = summarize(logs, loop.trajectory, scenario.geometry,
                         scenario.logging.metrics_start)
     summary.update(status=status, message=message, controller=loop.controller.get_name(),
+                   custom_controller=controller is not None,
                    scenario=scenario.name, simulated_time_s=float(context.get_time()),
                    wall_time_s=wall,
                    realtime_factor=float(context.get_time() / wall) if wall > 0 else math.nan)
@@ -135,11 +143,25 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
     return result
 
 
+def check_output_dir(out_dir) -> Path:
+    """Refuse, before any simulation, an output path that is a file or cannot be created."""
+    out_dir = Path(out_dir)
+    require(not out_dir.exists() or out_dir.is_dir(), "--out", str(out_dir),
+            "a folder (this path is a file)")
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ConfigurationError(f"--out = {str(out_dir)!r} is invalid: {error.strerror}") \
+            from None
+    require(os.access(out_dir.parent, os.W_OK), "--out", str(out_dir),
+            "a folder in a writable place")
+    return out_dir
+
+
 def save_results(result: RunResult, out_dir, replay_html: str | None = None) -> Path:
     """Write ``logs.npz``, ``summary.json``, ``scenario.yaml`` (and ``replay.html``) into
     ``out_dir`` atomically: a reader sees the old folder or the new one, never a part."""
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    out_dir = check_output_dir(out_dir)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     tmp.chmod(0o755)  # mkdtemp makes it private; results are for everyone to read
     try:

@@ -21,6 +21,7 @@ from .estimator import EstimatorConfig
 from .gains import ControllerConfig
 from .geometry import PlatformGeometry
 from .plant import PlantConfig, default_simulator_config
+from .sampled import SAMPLE_PERIOD
 from .sensors import LengthSensorConfig, RateGyroConfig
 
 #: Where the paper's experiments live (the repository's diagrams/ folder).
@@ -31,13 +32,16 @@ SCENARIO_DIR = Path(__file__).resolve().parents[1] / "diagrams"
 class LoggingConfig:
     """What a run records (s)."""
 
-    period: float = 0.003  # s, the loggers' publish period
+    period: float = 0.003  # s, the loggers' publish period: 3 ms / an integer
     metrics_start: float = 1.0  # s, errors are measured from here on (after the fade-in)
     save_html_replay: bool = False  # a self-contained Meshcat animation (replay.html)
 
     def validate(self, prefix: str = "logging") -> None:
-        require(math.isfinite(self.period) and 1e-4 <= self.period <= 1.0,
-                f"{prefix}.period", self.period, "[1e-4, 1] s")
+        ratio = SAMPLE_PERIOD / self.period if self.period > 0 else math.inf
+        require(math.isfinite(self.period) and self.period >= 1e-4
+                and abs(ratio - round(ratio)) < 1e-9, f"{prefix}.period", self.period,
+                f"{SAMPLE_PERIOD * 1e3:g} ms divided by an integer, >= 0.1 ms (so each "
+                "logged row lines up with the held samples)")
         require(math.isfinite(self.metrics_start) and self.metrics_start >= 0,
                 f"{prefix}.metrics_start", self.metrics_start, ">= 0 s")
 
@@ -69,6 +73,11 @@ class Scenario:
         self.length_sensor.validate("length_sensor")
         self.rate_gyro.validate("rate_gyro")
         self.estimator.__post_init__()
+        for name, period in (("length_sensor.period", self.length_sensor.period),
+                             ("rate_gyro.period", self.rate_gyro.period),
+                             ("estimator.period", self.estimator.period)):
+            require(abs(period - SAMPLE_PERIOD) < 1e-12, name, period,
+                    f"{SAMPLE_PERIOD} s, the controller's and the command's sample period")
         self.controller.validate()
         self.command.validate()
         self.logging.validate()
