@@ -31,27 +31,27 @@ import math
 
 import numpy as np
 
-from scipy.linalg.lapack import dgesv
 
 from .gains import (ControllerConfig, FrictionFeedForwardConfig, JointPidGains,
                     RobustTermConfig, TaskSpaceGains)
 from .geometry import PlatformGeometry
-from .kinematics import _scalar_kinematics
+from .kinematics import fast_kinematics, lu_solve
 from .nominal_model import NominalPlateModel
 from .sampled import SAMPLE_PERIOD, SampledSystem
 
 _ZEROS6 = np.zeros(6)
+_ZEROS6.setflags(write=False)  # shared: returned by several methods
 #: Output layout: force, saturated, sliding_variable, w2_norm, robust_term.
 OUTPUTS = (("force", 6), ("saturated", 6), ("sliding_variable", 6), ("w2_norm", 1),
            ("robust_term", 6))
 
 
 def solve_transposed(J: np.ndarray, tau: np.ndarray) -> np.ndarray | None:
-    """``f`` with ``J^T f = tau`` by LU (LAPACK dgesv, what ``np.linalg.solve`` calls, minus
-    its 4 us of Python checks); None if ``J`` is singular or not finite."""
+    """``f`` with ``J^T f = tau`` (kinematics.lu_solve); None if ``J`` is singular or not
+    finite."""
     if not (np.isfinite(J).all() and np.isfinite(tau).all()):
         return None
-    _, _, f, info = dgesv(J.T, tau)
+    f, info = lu_solve(J.T, tau)
     return f if info == 0 else None
 
 
@@ -67,7 +67,7 @@ class ForceController(SampledSystem):
                  | None, period: float = SAMPLE_PERIOD):
         super().__init__(period)
         self.geometry = geometry
-        self._kinematics = _scalar_kinematics(geometry)
+        self._kinematics = fast_kinematics(geometry)
         self.force_limit = float(geometry.cylinder.effort_limit)
         self._ff = feed_forward if (feed_forward is not None and feed_forward.enabled) else None
         if self._ff is not None:

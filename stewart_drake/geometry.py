@@ -61,7 +61,7 @@ class CylinderParameters:
         return self.rotor_inertia * self.gear_ratio**2
 
 
-_DERIVED = ("base_points", "top_points", "home_height")
+_DERIVED = ("base_points", "top_points", "home_height", "fast_kinematics")
 
 
 @dataclass
@@ -158,6 +158,12 @@ class PlatformGeometry:
     def home_pose(self) -> np.ndarray:
         """q at home: [x, y, z, roll, pitch, yaw] = [0, 0, home_height, 0, 0, 0]."""
         return np.array([0.0, 0.0, self.home_height, 0.0, 0.0, 0.0])
+
+    @cached_property
+    def fast_kinematics(self):
+        """kinematics.FastKinematics of this geometry (the 3 ms single-pose path)."""
+        from .kinematics import FastKinematics  # kinematics imports this module
+        return FastKinematics(self)
 
     @property
     def plate_inertia(self) -> np.ndarray:

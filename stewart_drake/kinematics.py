@@ -97,9 +97,29 @@ def body_angular_velocity(eta, eta_dot) -> np.ndarray:
                      np.asarray(eta_dot, dtype=float))
 
 
-def body_rates_to_euler_rates(eta, omega_L) -> np.ndarray:
-    """eta_dot = E(eta)^-1 omega_L (SPEC section 1)."""
-    return np.linalg.solve(euler_rate_matrix(eta), np.asarray(omega_L, dtype=float))
+def euler_rates_from_angular_velocity(eta, omega_L) -> np.ndarray:
+    """eta_dot = E(eta)^-1 omega_L (SPEC section 1) in closed form, for one pose; singular
+    only at pitch = +/-90 deg."""
+    cb, sb = math.cos(eta[1]), math.sin(eta[1])
+    cg, sg = math.cos(eta[2]), math.sin(eta[2])
+    roll_rate = (cg * omega_L[0] + sg * omega_L[1]) / cb
+    return np.array([roll_rate, cg * omega_L[1] - sg * omega_L[0],
+                     omega_L[2] + sb * roll_rate])
+
+
+def rpy_from_rotation(R) -> np.ndarray:
+    """[roll, pitch, yaw] with R = Rz(yaw) Ry(pitch) Rx(roll) (Drake's RollPitchYaw, the
+    SDFormat pose convention), pitch in [-90, 90] deg."""
+    return np.array([math.atan2(R[2, 1], R[2, 2]),
+                     math.asin(max(-1.0, min(1.0, -R[2, 0]))),
+                     math.atan2(R[1, 0], R[0, 0])])
+
+
+def lu_solve(A, b):
+    """(A^-1 b, LAPACK info) by LU: ``dgesv`` without numpy.linalg's per-call checks
+    (about 1 us against 6 us for a 6x6); ``info != 0`` means A is singular."""
+    _, _, x, info = dgesv(A, b)
+    return x, info
 
 
 class FKStatus(enum.IntEnum):
@@ -130,7 +150,7 @@ class FKResult:
         return self.status == FKStatus.CONVERGED
 
 
-class _ScalarKinematics:
+class FastKinematics:
     """IK residual and Jacobian of one pose in plain Python floats: the 3 ms hot path
     (estimator and controllers), about twice as fast as numpy on 6-element arrays."""
 
@@ -163,17 +183,10 @@ class _ScalarKinematics:
         return np.array(residual), (np.array(rows) if want_jacobian else None)
 
 
-_SCALAR_CACHE: dict[int, tuple[np.ndarray, np.ndarray, _ScalarKinematics]] = {}
-
-
-def _scalar_kinematics(geometry: PlatformGeometry) -> _ScalarKinematics:
-    """Per-geometry cache, keyed on the geometry's (recomputed-on-change) point arrays."""
-    entry = _SCALAR_CACHE.get(id(geometry))
-    if entry is None or entry[0] is not geometry.base_points or \
-            entry[1] is not geometry.top_points:
-        entry = (geometry.base_points, geometry.top_points, _ScalarKinematics(geometry))
-        _SCALAR_CACHE[id(geometry)] = entry
-    return entry[2]
+def fast_kinematics(geometry: PlatformGeometry) -> FastKinematics:
+    """The single-pose fast path of ``geometry`` (kept on it, rebuilt when it changes):
+    ``.residual_and_jacobian(q, lengths)`` -> ``(IK(q) - lengths, J(q))``."""
+    return geometry.fast_kinematics
 
 
 def _max_abs(r) -> float:
@@ -197,7 +210,7 @@ def forward_kinematics(geometry: PlatformGeometry, lengths, q_guess=None, tol: f
                         FKStatus.INVALID_INPUT, 0, math.inf)
     if not _finite_pose(q):
         q = geometry.home_pose.copy()
-    kin = _scalar_kinematics(geometry)
+    kin = fast_kinematics(geometry)
     r, J = kin.residual_and_jacobian(q, lengths)
     err = _max_abs(r)
     iteration = 0
@@ -206,7 +219,7 @@ def forward_kinematics(geometry: PlatformGeometry, lengths, q_guess=None, tol: f
             return FKResult(q, FKStatus.MAX_ITERATIONS, iteration, err)
         if J is None:
             _, J = kin.residual_and_jacobian(q, lengths)
-        step, info = _solve(J, r)
+        step, info = lu_solve(J, r)
         # A large step is the symptom of a near-singular J: only then pay for cond(J).
         if info != 0 or not math.isfinite(step.sum()) or (
                 _max_abs(step) > LARGE_STEP and np.linalg.cond(J) > SINGULAR_CONDITION):
@@ -231,12 +244,6 @@ def forward_kinematics(geometry: PlatformGeometry, lengths, q_guess=None, tol: f
 
 def _finite_pose(q) -> bool:
     return q.shape == (6,) and math.isfinite(q.sum())
-
-
-def _solve(J, r):
-    """(J^-1 r, LAPACK info): dgesv without numpy.linalg's per-call overhead."""
-    _, _, step, info = dgesv(J, r)
-    return step, info
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from .geometry import PlatformGeometry
-from .kinematics import _scalar_kinematics
+from .kinematics import fast_kinematics
 from .sampled import SAMPLE_PERIOD
 
 
@@ -32,7 +32,7 @@ class SampledLegPD(LeafSystem):
                  kd: float = 2.0e3, feedforward=None, period: float = SAMPLE_PERIOD):
         super().__init__()
         self._g, self._reference = geometry, pose_reference
-        self._kinematics = _scalar_kinematics(geometry)
+        self._kinematics = fast_kinematics(geometry)
         self._kp, self._kd = kp, kd
         self._f0 = np.zeros(6) if feedforward is None else np.asarray(feedforward, float)
         self._limit = geometry.cylinder.effort_limit

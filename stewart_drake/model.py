@@ -24,6 +24,7 @@ import numpy as np
 
 from .errors import require
 from .geometry import PlatformGeometry
+from .kinematics import rpy_from_rotation
 
 REPO_MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "stewart_platform.sdf"
 MODEL_NAME = "stewart_platform"
@@ -69,16 +70,8 @@ def leg_home_rotations(geometry: PlatformGeometry) -> np.ndarray:
     return np.stack([x, y, z], axis=2)
 
 
-def _rpy(R: np.ndarray) -> tuple[float, float, float]:
-    """Roll-pitch-yaw of R = Rz Ry Rx (SDFormat's pose convention)."""
-    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
-    roll = math.atan2(R[2, 1], R[2, 2])
-    yaw = math.atan2(R[1, 0], R[0, 0])
-    return roll, pitch, yaw
-
-
 def _pose(p, R=None) -> str:
-    rpy = (0.0, 0.0, 0.0) if R is None else _rpy(R)
+    rpy = (0.0, 0.0, 0.0) if R is None else rpy_from_rotation(R)
     return " ".join(f"{v:.12g}" for v in (*p, *rpy))
 
 
@@ -99,9 +92,12 @@ def _visual(name, pose, shape, rgba) -> str:
             f"<material><diffuse>{rgba}</diffuse></material></visual>")
 
 
-def model_sdf(geometry: PlatformGeometry = PlatformGeometry(), closure: str = "bushing",
-              bushing: BushingParameters = BushingParameters()) -> str:
-    """SDFormat text of the platform with the given loop ``closure``."""
+def model_sdf(geometry: PlatformGeometry | None = None, closure: str = "bushing",
+              bushing: BushingParameters | None = None) -> str:
+    """SDFormat text of the platform (default: the paper's) with the given loop
+    ``closure``."""
+    geometry = PlatformGeometry() if geometry is None else geometry
+    bushing = BushingParameters() if bushing is None else bushing
     require(closure in CLOSURES, "plant.closure", closure, f"one of {CLOSURES}")
     g, cyl = geometry, geometry.cylinder
     a, b, home = g.base_points, g.top_points, g.home_pose
@@ -199,7 +195,7 @@ def model_sdf(geometry: PlatformGeometry = PlatformGeometry(), closure: str = "b
                 f"<drake:ball_constraint_body_A>leg{n}_rod</drake:ball_constraint_body_A>",
                 "<drake:ball_constraint_body_B>top_plate</drake:ball_constraint_body_B>",
                 "<drake:ball_constraint_p_AP>0 0 0</drake:ball_constraint_p_AP>",
-                f"<drake:ball_constraint_p_BQ>{_pose(b[i])[:-6].strip()}"
+                "<drake:ball_constraint_p_BQ>" + " ".join(f"{v:.12g}" for v in b[i]) +
                 "</drake:ball_constraint_p_BQ>",
                 "</drake:ball_constraint>",
             ]

@@ -31,7 +31,8 @@ from .force_elements import SumOfLaws, build_leg_force_element, build_zero_force
 from .errors import ConfigurationError, require
 from .friction import FrictionConfig, LuGreFriction
 from .geometry import PlatformGeometry
-from .kinematics import euler_rate_matrix, inverse_kinematics, rotation_matrix
+from .kinematics import (euler_rate_matrix, euler_rates_from_angular_velocity, inverse_kinematics,
+                         rotation_matrix, rpy_from_rotation)
 from .model import (CLOSURES, MODEL_NAME, REPO_MODEL_PATH, BushingParameters,
                     leg_home_rotations, model_sdf)
 
@@ -132,21 +133,6 @@ def _quaternion_to_rotation(w, x, y, z) -> np.ndarray:
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
-def rotation_to_rpy(R) -> np.ndarray:
-    """[roll, pitch, yaw] of R = Rz(yaw) Ry(pitch) Rx(roll) (Drake's RollPitchYaw)."""
-    return np.array([math.atan2(R[2, 1], R[2, 2]),
-                     math.asin(max(-1.0, min(1.0, -R[2, 0]))),
-                     math.atan2(R[1, 0], R[0, 0])])
-
-
-def _euler_rates(eta, omega) -> np.ndarray:
-    """E(eta)^-1 omega_L in closed form (SPEC 1; singular only at pitch = +/-90 deg)."""
-    cb, sb = math.cos(eta[1]), math.sin(eta[1])
-    cg, sg = math.cos(eta[2]), math.sin(eta[2])
-    roll_rate = (cg * omega[0] + sg * omega[1]) / cb
-    return np.array([roll_rate, cg * omega[1] - sg * omega[0], omega[2] + sb * roll_rate])
-
-
 #: PlatformTruth's outputs, in the order of its cached vector.
 TRUTH_OUTPUTS = ("task_pose", "task_velocity", "leg_lengths", "leg_velocities", "closure_gap")
 
@@ -190,16 +176,16 @@ class PlatformTruth(LeafSystem):
         i, j = self._iq_plate, self._iv_plate
         R = _quaternion_to_rotation(*x[i:i + 4])
         p = x[i + 4:i + 7]
-        eta = rotation_to_rpy(R)
+        eta = rpy_from_rotation(R)
         anchors = p + self._g.top_points @ R.T
         gap = np.sqrt(((self.rod_tips(x) - anchors) ** 2).sum(axis=1))
-        return np.concatenate([p, eta, x[j + 3:j + 6], _euler_rates(eta, x[j:j + 3]),
+        return np.concatenate([p, eta, x[j + 3:j + 6], euler_rates_from_angular_velocity(eta, x[j:j + 3]),
                                x[self._iq_leg] + self._g.home_length, x[self._iv_leg], gap])
 
     def task_pose_from_state(self, x) -> np.ndarray:
         i = self._iq_plate
         return np.concatenate([x[i + 4:i + 7],
-                               rotation_to_rpy(_quaternion_to_rotation(*x[i:i + 4]))])
+                               rpy_from_rotation(_quaternion_to_rotation(*x[i:i + 4]))])
 
     def rod_tips(self, x) -> np.ndarray:
         """Rod tip positions in L (6x3) from the legs' joint coordinates:

@@ -2,7 +2,8 @@
 four-axis command (SPEC section 7), and bad input refused before anything is simulated.
 
 The plant is the default one: bushing closures, LuGre friction per cylinder, leg and rotor
-inertia the controllers' nominal model does not know, 5 um encoder noise with quantisation.
+inertia the controllers' nominal model does not know, encoder noise (LengthSensorConfig's
+2 um standard deviation) with quantisation.
 """
 
 import math
@@ -14,8 +15,9 @@ import stewart_drake.closed_loop as closed_loop_module
 import stewart_drake.runner as runner_module
 from stewart_drake.commands import CommandConfig, Sinusoid, four_axis_command
 from stewart_drake.errors import ConfigurationError
-from stewart_drake.gains import PAPER_KP, ControllerConfig
+from stewart_drake.gains import ControllerConfig
 from stewart_drake.geometry import PlatformGeometry
+from stewart_drake.kinematics import inverse_kinematics
 from stewart_drake.metrics import tracking_error
 from stewart_drake.runner import run_scenario
 from stewart_drake.scenarios import Scenario, load_scenario
@@ -103,9 +105,19 @@ def test_rntc_never_saturates_and_fk_never_fails(rntc_run):
 
 
 def test_rntc_loop_closure_holds(rntc_run):
-    gap_mm = np.max(rntc_run.logs["closure_gap"]) * 1e3
-    assert gap_mm < MAX_CLOSURE_GAP_MM
-    assert rntc_run.summary["max_closure_gap_mm"] == pytest.approx(gap_mm)
+    logs = rntc_run.logs
+    gap = logs["closure_gap"]
+    assert np.max(gap) * 1e3 < MAX_CLOSURE_GAP_MM
+    # Triangle inequality: the rod tip is the cylinder's length from its base joint and the
+    # plate anchor is IK(pose) from it, so the two lengths differ by at most the gap.
+    stretch = np.abs(inverse_kinematics(GEOMETRY, logs["pose"]) - logs["leg_lengths"])
+    assert np.all(stretch <= gap + 1e-9)
+    # At rest (t = 0, static balance) the plate hangs on the bushings only: their forces,
+    # each at most k_axial * gap (the lateral spring is the softer one), carry its weight (Drake's
+    # default gravity, 9.81 m/s^2).
+    plant = rntc_run.scenario.plant
+    assert plant.bushing_lateral_stiffness <= plant.bushing_stiffness
+    assert plant.bushing_stiffness * gap[0].sum() >= GEOMETRY.plate_mass * 9.81
 
 
 def test_rntc_estimate_follows_the_true_pose(rntc_run):
@@ -136,7 +148,10 @@ def test_baseline_controller_is_stable(kind):
 
 
 # --------------------------------------------------------------------------------------
-# Bad input: refused before anything is built or simulated, the message naming the value
+# Bad input: refused before anything is built or simulated, the message naming the value.
+# Each gain check itself is unit-tested in test_controllers.py; here one case per kind of
+# input that only the scenario can check: a gain assigned after construction (as a YAML
+# loader does) and a command that leaves the stroke.
 # --------------------------------------------------------------------------------------
 @pytest.fixture
 def nothing_may_run(monkeypatch):
@@ -180,13 +195,6 @@ def mutated(**controller_fields) -> Scenario:
     return scenario
 
 
-def test_non_symmetric_gain_matrix_is_refused(tmp_path, nothing_may_run):
-    Kp = [list(row) for row in PAPER_KP]
-    Kp[0][4] += 500.0  # Kp[0][4] = 2060 but Kp[4][0] = 1560
-    message = refuse(mutated(task_space__Kp=Kp), tmp_path / "run", nothing_may_run,
-                     "controller.task_space.Kp", "symmetric", "500")
-
-
 def test_indefinite_gain_matrix_is_refused(tmp_path, nothing_may_run):
     Kv = np.diag([1350.0, 2700.0, 20300.0, -50.0, 200.0, 27.0])  # symmetric, not > 0
     message = refuse(mutated(task_space__Kv=Kv.tolist()), tmp_path / "run", nothing_may_run,
@@ -194,23 +202,9 @@ def test_indefinite_gain_matrix_is_refused(tmp_path, nothing_may_run):
     assert "-50" in message
 
 
-@pytest.mark.parametrize("k3", [0.3, 1.0, 1.5])
-def test_k3_outside_its_range_is_refused(tmp_path, nothing_may_run, k3):
-    # Eq. 16 with the default k1 = 0.01, k2 = 0.2: k3 >= 0.412 / 1.2 = 0.3433.
-    low = (0.01 + 2 * 0.2 + 0.01 * 0.2) / 1.2
-    message = refuse(mutated(robust__k3=k3), tmp_path / "run", nothing_may_run,
-                     f"controller.robust.k3 = {k3!r}", "Eq. 16")
-    assert f"{low:.4f}" in message
-
-
 def test_k3_at_its_lower_bound_is_accepted():
     scenario = mutated(robust__k3=(0.01 + 2 * 0.2 + 0.01 * 0.2) / 1.2 + 1e-12)
     scenario.validate()  # no error
-
-
-def test_negative_eps2_is_refused(tmp_path, nothing_may_run):
-    refuse(mutated(robust__eps2=-0.5), tmp_path / "run", nothing_may_run,
-           "controller.robust.eps2 = -0.5", "> 0")
 
 
 def test_command_leaving_the_stroke_is_refused(tmp_path, nothing_may_run):
@@ -227,8 +221,8 @@ def test_command_leaving_the_stroke_is_refused(tmp_path, nothing_may_run):
     assert not GEOMETRY.stroke_min + 0.002 <= value <= GEOMETRY.stroke_max - 0.002
 
 
-def test_bad_scenario_text_is_refused_before_building(nothing_may_run):
-    """The YAML path (scenarios.load_scenario) refuses the same values."""
+def test_bad_scenario_text_is_refused():
+    """The YAML path (scenarios.load_scenario) refuses the same values, naming the field."""
     text = """
 duration: 2.0
 controller:
@@ -237,4 +231,3 @@ controller:
 """
     with pytest.raises(ConfigurationError, match=r"controller\.robust\.eps2 = -1\.0"):
         load_scenario(text=text)
-    assert nothing_may_run == []

@@ -4,7 +4,6 @@ report's reading, checked on made-up numbers whose ranking is known."""
 from __future__ import annotations
 
 import json
-import copy
 
 import matplotlib.image as mpimg
 import pytest
@@ -44,7 +43,8 @@ def test_report_json_shape(reproduced):
         for entry in runs.values():
             assert entry["status"] == "completed"
             assert 0 < entry["max_translation_mm"] < 50 and 0 < entry["max_rotation_deg"] < 20
-    assert data["checks"]["estimator_check"]["max_percent_of_home_length"] >= 0
+    # Fig. 5: the paper's claim, IK of the estimates within 0.1 % of 435 mm of the encoders.
+    assert 0 < data["checks"]["estimator_check"]["max_percent_of_home_length"] < 0.1
     assert set(data["checks"]["angular_rate_check"]["error_deg_s"]["roll"]) == {"max", "rms"}
     assert data["settings"]["duration_s"]["four_axis_RNTC"] == 1.0
     assert data["all_completed"] is True and data["reading"]
@@ -131,9 +131,31 @@ def test_reading_states_a_broken_ranking_and_a_missed_bound():
     assert "also the best" in text  # RNTC best along roll, unlike the paper
 
 
-def test_reading_reports_runs_that_failed():
-    data = _data(PAPER_LIKE, PAPER_LIKE)
-    broken = copy.deepcopy(data)
-    broken["failed_runs"] = ["four_axis/PID"]
-    assert "four_axis/PID" in report.reading(broken)[-1]
-    assert report.markdown(data).count("| four_axis |") == 4
+FAILED = {"status": "failed"}  # what a run that raised leaves: no metrics at all
+
+
+@pytest.mark.parametrize("failed", [
+    {"four_axis": ["RNTC", "PID"], "single_axis_roll": ["NCFFC"],
+     "four_axis_payload": ["RNTC", "PIDFFC"]},
+    {e: list(CONTROLLER_KINDS) for e in reproduce.EXPERIMENTS},
+], ids=["some_in_every_experiment", "all"])
+def test_report_of_failed_runs_is_built_and_lists_them(failed):
+    assert set(failed) == set(reproduce.EXPERIMENTS)  # four_axis_payload included
+    summaries = {e: {c: dict(FAILED) if c in failed[e] else _summary(*PAPER_LIKE[c])
+                     for c in CONTROLLER_KINDS} for e in reproduce.EXPERIMENTS}
+    configs = {k: ControllerConfig(kind=k) for k in CONTROLLER_KINDS}
+    settings = {"duration_s": {"a": 5.0}, "metrics_start_s": {"a": 1.0}, "jobs": 1,
+                "runs_wall_time_s": 1.0}
+    data = report.build(summaries, {}, configs, settings, [])
+    expected = {f"{e}/{c}" for e, kinds in failed.items() for c in kinds}
+    assert data["all_completed"] is False and set(data["failed_runs"]) == expected
+    text = report.markdown(data)
+    assert "NOT all runs completed" in text
+    reading = text.split("## Reading")[1].split("## Controller settings")[0]
+    for run in expected:
+        assert run in reading, run
+    for e in reproduce.EXPERIMENTS:
+        for c in CONTROLLER_KINDS:
+            status = "failed" if c in failed[e] else "completed"
+            assert f"| {e} | {c} | {status} |" in text
+    assert "None" not in text  # a missing number reads n/a, never Python's None

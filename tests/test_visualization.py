@@ -48,14 +48,12 @@ def scenario(duration: float) -> Scenario:
 
 @pytest.fixture(scope="module")
 def chromium() -> Path:
-    """Debian's Chromium, installed by .ci/install_browser.sh when missing."""
-    if not CHROMIUM.exists():
-        try:
-            subprocess.run(["bash", str(REPO / ".ci" / "install_browser.sh")], check=True,
-                           capture_output=True, timeout=600)
-        except (OSError, subprocess.SubprocessError) as error:
-            pytest.skip(f"{CHROMIUM} is absent and .ci/install_browser.sh could not "
-                        f"install it ({error})")
+    """Debian's Chromium; .ci/run installs it (.ci/install_browser.sh) before the tests.
+    The tests never install it themselves (that would need sudo and could wait forever at a
+    password prompt)."""
+    if not os.access(CHROMIUM, os.X_OK):
+        pytest.skip(f"{CHROMIUM} is absent (or not executable): install Debian's chromium "
+                    "(e.g. run .ci/install_browser.sh) to run the browser test")
     return CHROMIUM
 
 
