@@ -153,7 +153,7 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     if meshcat is not None:
         visualizer = add_visualizer(builder, platform.scene_graph, meshcat)
     diagram = builder.Build()
-    diagram.set_name(f"stewart_closed_loop_{scenario.controller.kind}")
+    diagram.set_name(f"stewart_closed_loop_{controller.get_name()}")
     return ClosedLoop(scenario, diagram, platform, command, sensor, gyro, estimator,
                       controller, traj, loggers=loggers, log_sizes=log_sizes,
                       visualizer=visualizer, meshcat=meshcat)

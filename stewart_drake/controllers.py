@@ -69,6 +69,8 @@ class ForceController(SampledSystem):
         self.geometry = geometry
         self._kinematics = fast_kinematics(geometry)
         self.force_limit = float(geometry.cylinder.effort_limit)
+        if feed_forward is not None:
+            feed_forward.validate()  # again: a YAML loader sets fields after __post_init__
         self._ff = feed_forward if (feed_forward is not None and feed_forward.enabled) else None
         if self._ff is not None:
             self._ff_coulomb = self._ff.friction.coulomb_array.copy()

@@ -42,15 +42,20 @@ class EstimatorConfig:
     period: float = SAMPLE_PERIOD  # s
 
     def __post_init__(self):
-        require(isinstance(self.length_tracker, TrackerConfig), "estimator.length_tracker",
-                self.length_tracker, "a TrackerConfig")
-        require(isinstance(self.pose_tracker, TrackerConfig), "estimator.pose_tracker",
-                self.pose_tracker, "a TrackerConfig")
+        self.validate()
+
+    def validate(self, prefix: str = "estimator") -> None:
+        """Check every field (again after a YAML loader has set them)."""
+        for name in ("length_tracker", "pose_tracker"):
+            tracker = getattr(self, name)
+            require(isinstance(tracker, TrackerConfig), f"{prefix}.{name}", tracker,
+                    "a TrackerConfig")
+            tracker.validate(f"{prefix}.{name}")
         require(math.isfinite(self.fk_tolerance) and 0.0 < self.fk_tolerance <= 1e-3,
-                "estimator.fk_tolerance", self.fk_tolerance, "(0, 1e-3] m")
+                f"{prefix}.fk_tolerance", self.fk_tolerance, "(0, 1e-3] m")
         require(isinstance(self.fk_max_iterations, int) and 1 <= self.fk_max_iterations <= 100,
-                "estimator.fk_max_iterations", self.fk_max_iterations, "an int in [1, 100]")
-        require(math.isfinite(self.period) and 0.0 < self.period <= 0.1, "estimator.period",
+                f"{prefix}.fk_max_iterations", self.fk_max_iterations, "an int in [1, 100]")
+        require(math.isfinite(self.period) and 0.0 < self.period <= 0.1, f"{prefix}.period",
                 self.period, "(0, 0.1] s")
 
 
@@ -71,6 +76,7 @@ class PoseEstimator(SampledSystem):
     def __init__(self, geometry: PlatformGeometry, config: EstimatorConfig | None = None,
                  initial_pose=None):
         config = EstimatorConfig() if config is None else config
+        config.validate()  # again: a YAML loader sets fields after __post_init__
         super().__init__(period=config.period)
         self.geometry = geometry
         self.config = config

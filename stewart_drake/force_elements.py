@@ -92,7 +92,8 @@ def build_leg_force_element(name: str, law: LegForceLaw, leg_position_indices,
         rates += [r + sym.Expression(0.0) for r in law.rates(i, zi, lengths[i], speeds[i],
                                                               SYMBOLIC)]
         forces.append(law.force(i, zi, lengths[i], speeds[i], SYMBOLIC) + sym.Expression(0.0))
-    if not ns:  # SymbolicVectorSystem needs a state; a constant one costs nothing
+    if not ns:  # in a continuous diagram a stateless SymbolicVectorSystem asserts in
+        # DoCalcTimeDerivatives (Drake 1.51); one constant state costs nothing
         z, rates = sym.MakeVectorContinuousVariable(1, "unused"), [sym.Expression(0.0)]
     core = builder.AddNamedSystem("law", SymbolicVectorSystem(
         state=z, input=u, dynamics=rates, output=forces))

@@ -361,6 +361,8 @@ def max_boundary_layer_gain(mass: np.ndarray, gains: TaskSpaceGains,
         return 0.0
     lo, hi = 0.0, 1.0
     while sampled_spectral_radius(mass, gains, hi, nominal_mass, period) < radius:
+        if hi > 1e12:  # never unstable: no finite limit
+            return math.inf
         lo, hi = hi, 2 * hi
     for _ in range(40):
         mid = 0.5 * (lo + hi)

@@ -20,6 +20,9 @@ from .geometry import PlatformGeometry
 
 #: Largest admissible condition number of J before Newton-Raphson gives up.
 SINGULAR_CONDITION = 1e8
+#: forward_kinematics_batch's singularity threshold on |det J| / prod ||J_i|| (the home
+#: pose has 0.0074; a rank-deficient J has 0).
+SINGULAR_HADAMARD = 1e-9
 #: A Newton step larger than this (m or rad) triggers the condition-number check.
 LARGE_STEP = 0.05
 
@@ -60,15 +63,14 @@ def euler_rate_matrix(eta) -> np.ndarray:
 def leg_vectors(geometry: PlatformGeometry, q) -> np.ndarray:
     """d_i = p + R b_i - a_i in L, shape (..., 6, 3)."""
     q = np.asarray(q, dtype=float)
-    R = rotation_matrix(q[..., 3:6])
-    Rb = np.einsum("...jk,ik->...ij", R, geometry.top_points)
+    Rb = geometry.top_points @ np.swapaxes(rotation_matrix(q[..., 3:6]), -1, -2)
     return q[..., None, 0:3] + Rb - geometry.base_points
 
 
 def inverse_kinematics(geometry: PlatformGeometry, q) -> np.ndarray:
     """Leg lengths ``l_i = ||p + R b_i - a_i||`` (paper Sec. 2), shape (..., 6)."""
     d = leg_vectors(geometry, q)
-    return np.sqrt(np.einsum("...ij,...ij->...i", d, d))
+    return np.sqrt((d * d).sum(axis=-1))
 
 
 def jacobian(geometry: PlatformGeometry, q) -> np.ndarray:
@@ -77,10 +79,9 @@ def jacobian(geometry: PlatformGeometry, q) -> np.ndarray:
     Row i is ``[n_i^T, ((R b_i) x n_i)^T E(eta)]`` (SPEC section 1).
     """
     q = np.asarray(q, dtype=float)
-    R = rotation_matrix(q[..., 3:6])
-    Rb = np.einsum("...jk,ik->...ij", R, geometry.top_points)
+    Rb = geometry.top_points @ np.swapaxes(rotation_matrix(q[..., 3:6]), -1, -2)
     d = q[..., None, 0:3] + Rb - geometry.base_points
-    n = d / np.sqrt(np.einsum("...ij,...ij->...i", d, d))[..., None]
+    n = d / np.sqrt((d * d).sum(axis=-1))[..., None]
     moment = np.cross(Rb, n)
     E = euler_rate_matrix(q[..., 3:6])
     J = np.empty(q.shape[:-1] + (6, 6))
@@ -291,15 +292,15 @@ def forward_kinematics_batch(geometry: PlatformGeometry, lengths, q_guess=None,
             break
         idx = np.flatnonzero(active)
         J = jacobian(geometry, q[idx])
-        # Exactly singular rows would make the stacked solve raise: mark them first.
-        singular = np.abs(np.linalg.det(J)) < 1e-300
+        # Singular rows would make the stacked solve raise; mark them first, by the
+        # Hadamard ratio |det J| / prod ||J_i|| (0 when singular, 1 when orthogonal), a
+        # condition measure that costs one LU instead of an SVD per row.
+        hadamard = np.abs(np.linalg.det(J)) / np.prod(np.linalg.norm(J, axis=2), axis=1)
+        singular = ~(hadamard > SINGULAR_HADAMARD)
         with np.errstate(all="ignore"):
             step = np.zeros((idx.size, 6))
             step[~singular] = np.linalg.solve(J[~singular], r[idx][~singular][..., None])[..., 0]
-        suspicious = ~singular & ~(np.max(np.abs(step), axis=1) <= LARGE_STEP)
-        if suspicious.any():
-            cond = np.linalg.cond(J[suspicious])
-            singular[np.flatnonzero(suspicious)[~(cond <= SINGULAR_CONDITION)]] = True
+        singular |= ~np.isfinite(step).all(axis=1)
         status[idx[singular]] = FKStatus.SINGULAR
         active[idx[singular]] = False
         idx, step = idx[~singular], step[~singular]

@@ -22,7 +22,8 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.geometry import Cylinder
-from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces, SpatialInertia
+from pydrake.multibody.tree import (ForceElementIndex, JacobianWrtVariable,
+                                    LinearBushingRollPitchYaw, MultibodyForces, SpatialInertia)
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 
@@ -95,15 +96,18 @@ def default_simulator_config(config: PlantConfig = None) -> SimulatorConfig:
     evaluation per step. Against ``radau3`` at accuracy 1e-6 the plate pose differs by
     about 1e-6 m / 1e-5 rad on the paper's commands (tests/test_plant.py), and it runs
     about twice as fast as ``radau3`` at 1e-3, whose finite-difference Jacobians cost 56
-    derivative evaluations each (benchmarks/plant_benchmark.py). The discrete SAP plant
-    has no continuous state to integrate.
+    derivative evaluations each (benchmarks/plant_benchmark.py). The discrete plant
+    steps itself (SAP); the integrator only carries the friction's bristle states.
     """
     config = PlantConfig() if config is None else config
     if config.closure == "bushing":
         return SimulatorConfig(integration_scheme="semi_explicit_euler",
                                max_step_size=DEFAULT_STEP, use_error_control=False,
                                target_realtime_rate=0.0, publish_every_time_step=False)
-    return SimulatorConfig(integration_scheme="runge_kutta2", max_step_size=0.003,
+    # The discrete plant steps itself; the integrator only carries the friction's bristle
+    # states between its steps, and must resolve their relaxation rate.
+    step = min(config.discrete_time_step, 0.5 / config.friction.max_relaxation_rate)
+    return SimulatorConfig(integration_scheme="runge_kutta2", max_step_size=step,
                            use_error_control=False, target_realtime_rate=0.0,
                            publish_every_time_step=False)
 
@@ -362,10 +366,12 @@ def add_stewart_platform(builder: DiagramBuilder, geometry: PlatformGeometry = N
     """
     geometry = PlatformGeometry() if geometry is None else geometry
     config = PlantConfig() if config is None else config
+    geometry.validate()
+    config.validate()  # again: a YAML loader sets fields after __post_init__
     text, source = _model_text(geometry, config)
     plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=config.time_step, discrete_contact_approximation="sap"
-                             if config.time_step > 0 else "tamsi"), builder)
+        MultibodyPlantConfig(time_step=config.time_step, discrete_contact_approximation="sap"),
+        builder)
     parser = Parser(plant)
     if config.model_file:
         parser.AddModels(config.model_file)
@@ -384,7 +390,6 @@ def add_stewart_platform(builder: DiagramBuilder, geometry: PlatformGeometry = N
                                universal_joints=universal, prismatic_joints=prismatic,
                                model_source=source)
     _check_model_against_geometry(platform)
-    nq, nv = plant.num_positions(), plant.num_velocities()
     platform.truth = builder.AddNamedSystem("truth", PlatformTruth(platform))
     builder.Connect(plant.get_state_output_port(), platform.truth.get_input_port(0))
     platform.cylinder_forces = builder.AddSystem(cylinder_force_element(platform))
@@ -446,6 +451,13 @@ def _check_model_against_geometry(platform: StewartPlatform) -> None:
             errors.append(f"stroke of leg {i + 1}")
     if not math.isclose(platform.plate.default_mass(), g.plate_mass, rel_tol=1e-9):
         errors.append("plate mass")
+    bushings = sum(isinstance(plant.get_force_element(ForceElementIndex(k)),
+                              LinearBushingRollPitchYaw)
+                   for k in range(plant.num_force_elements()))
+    expected = (6, 0) if platform.config.closure == "bushing" else (0, 6)
+    if (bushings, plant.num_constraints()) != expected:
+        errors.append(f"the closure ({bushings} bushings and {plant.num_constraints()} "
+                      f"constraints for plant.closure = {platform.config.closure!r})")
     if errors:
         raise ConfigurationError(
             f"plant.model_file = {platform.model_source!r} is invalid: it disagrees with "

@@ -72,7 +72,7 @@ class Scenario:
         self.plant.validate()
         self.length_sensor.validate("length_sensor")
         self.rate_gyro.validate("rate_gyro")
-        self.estimator.__post_init__()
+        self.estimator.validate()
         for name, period in (("length_sensor.period", self.length_sensor.period),
                              ("rate_gyro.period", self.rate_gyro.period),
                              ("estimator.period", self.estimator.period)):

@@ -107,7 +107,14 @@ class _SampleAndHoldSensor(LeafSystem):
         self._counter_index = self.DeclareDiscreteState(1)
         self._size = size
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+        self.DeclareInitializationDiscreteUpdateEvent(self._hold_initial_reading)
         self.DeclareStateOutputPort(output_name, self._held_index)
+
+    def _hold_initial_reading(self, context, discrete_state) -> None:
+        """At Simulator.Initialize: hold the noiseless reading of the initial state, so a
+        stage downstream never sees a made-up value before the first sample."""
+        discrete_state.get_mutable_vector(self._held_index).SetFromVector(
+            self._digitise(self._true_value(context)))
 
     def _sample(self, context, discrete_state) -> None:
         k = int(context.get_discrete_state(self._counter_index).GetAtIndex(0))

@@ -112,11 +112,14 @@ class TrackerConfig:
     tracking_index: float = 0.0  # 0: use theta
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self, prefix: str = "tracker") -> None:
         require(isinstance(self.theta, (int, float)) and 0.0 < self.theta < 1.0,
-                "tracker.theta", self.theta, "(0, 1)")
+                f"{prefix}.theta", self.theta, "(0, 1)")
         require(isinstance(self.tracking_index, (int, float))
                 and math.isfinite(self.tracking_index) and self.tracking_index >= 0.0,
-                "tracker.tracking_index", self.tracking_index, ">= 0 (0 = use theta)")
+                f"{prefix}.tracking_index", self.tracking_index, ">= 0 (0 = use theta)")
 
     def gains(self) -> AlphaBetaGammaGains:
         if self.tracking_index > 0.0:
