@@ -87,19 +87,21 @@ class ClosedLoop:
 
         Drake publishes a time's loggers before its discrete updates, so a sampled stage's
         log at t_k holds what it output during [t_{k-1}, t_k); those signals are moved one
-        row earlier (their last row repeats). The plant's truth is continuous and exact.
+        row earlier, and the last row, whose successor was never logged, is dropped from
+        every signal. (This holds because logging.period divides the sample period.) The
+        plant's truth is continuous and exact.
         """
         log = self.loggers["all"].FindLog(root_context)
-        out = {"time": log.sample_times().copy()}
         data = log.data().T
+        rows = max(len(data) - 1, 1)
+        out = {"time": log.sample_times()[:rows].copy()}
         start = 0
         for name, (part, port) in LOGGED.items():
             size = self.log_sizes[name]
-            signal = data[:, start:start + size].copy()
+            signal = data[:, start:start + size]
             start += size
-            if part != "truth" and len(signal) > 1:
-                signal = np.vstack([signal[1:], signal[-1:]])
-            out[name] = signal
+            out[name] = (signal[1:rows + 1] if part != "truth" and len(data) > 1
+                         else signal[:rows]).copy()
         return out
 
 

@@ -1,7 +1,10 @@
 """Figures of merit of a run, in the units of the paper's plots (mm, deg, %).
 
-Tracking errors use the exact command ``q_d(t)`` at the logged times; everything is measured
-from ``logging.metrics_start`` on (after the command's fade-in).
+Tracking errors use the exact command ``q_d(t)`` at the logged times and, like the
+estimation errors, saturation and FK failures, are measured from ``logging.metrics_start`` on
+(after the command's fade-in); the loop-closure gap is the largest over the whole run.
+``saturated_fraction`` counts cylinder-samples (a sample with two saturated cylinders of six
+counts 2/6).
 """
 
 import numpy as np

@@ -160,7 +160,9 @@ def check_output_dir(out_dir) -> Path:
 
 def save_results(result: RunResult, out_dir, replay_html: str | None = None) -> Path:
     """Write ``logs.npz``, ``summary.json``, ``scenario.yaml`` (and ``replay.html``) into
-    ``out_dir`` atomically: a reader sees the old folder or the new one, never a part."""
+    ``out_dir``: everything is written into a temporary folder beside it that then takes
+    its name, so a reader sees the old results or the complete new ones, never a part (the
+    old folder is moved aside first and put back if the move fails)."""
     out_dir = check_output_dir(out_dir)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     tmp.chmod(0o755)  # mkdtemp makes it private; results are for everyone to read
@@ -170,13 +172,18 @@ def save_results(result: RunResult, out_dir, replay_html: str | None = None) -> 
         (tmp / "scenario.yaml").write_text(dump_scenario(result.scenario))
         if replay_html is not None:
             (tmp / "replay.html").write_text(replay_html)
+        old = None
         if out_dir.exists():
             old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
             os.replace(out_dir, old)
+        try:
             os.replace(tmp, out_dir)
+        except BaseException:
+            if old is not None:  # put the previous results back
+                os.replace(old, out_dir)
+            raise
+        if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
