@@ -13,15 +13,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from conftest import four_axis_reference, random_workspace_poses, run_leg_pd  # noqa: E402
+from stewart_drake.leg_pd import four_axis_reference  # noqa: E402
+from stewart_drake.leg_pd import simulate_leg_pd as run_leg_pd  # noqa: E402
 
 from stewart_drake.geometry import PlatformGeometry  # noqa: E402
 from stewart_drake.kinematics import (forward_kinematics, forward_kinematics_batch,  # noqa
@@ -47,7 +45,10 @@ def fk_timings(geometry, batch_size: int) -> dict:
     for ell in lengths:  # the estimator's case: warm start from the previous sample
         q = forward_kinematics(geometry, ell, q_guess=q).pose
     warm_us = 1e6 * (time.perf_counter() - start) / len(lengths)
-    batch = inverse_kinematics(geometry, random_workspace_poses(geometry, batch_size, seed=1))
+    # Random poses within +/-30 mm and +/-6 deg of home (inside the stroke), solved cold.
+    box = np.array([0.03, 0.03, 0.03, *np.radians([6.0, 6.0, 6.0])])
+    poses = geometry.home_pose + np.random.default_rng(1).uniform(-1, 1, (batch_size, 6)) * box
+    batch = inverse_kinematics(geometry, poses)
     start = time.perf_counter()
     result = forward_kinematics_batch(geometry, batch)
     wall = time.perf_counter() - start

@@ -257,21 +257,6 @@ class ControllerConfig:
 # --------------------------------------------------------------------------------------
 # Design aid: the bounds behind the robust term's defaults (docs/robust_term.md)
 # --------------------------------------------------------------------------------------
-#: The paper's four-axis command (Sec. 4.2): (axis index, amplitude SI, frequency Hz).
-FOUR_AXIS_COMMAND = ((3, math.radians(2.0), 1.0), (4, math.radians(5.0), 0.5),
-                     (5, math.radians(2.5), 1.0), (2, 0.005, 0.5))
-
-
-def _four_axis_reference(home: np.ndarray, t: float):
-    q, qd, qdd = home.copy(), np.zeros(6), np.zeros(6)
-    for axis, amp, freq in FOUR_AXIS_COMMAND:
-        w = 2.0 * math.pi * freq
-        q[axis] += amp * math.sin(w * t)
-        qd[axis] += amp * w * math.cos(w * t)
-        qdd[axis] -= amp * w * w * math.sin(w * t)
-    return q, qd, qdd
-
-
 def leg_mass_matrix(geometry, q) -> np.ndarray:
     """Task-space inertia of the six legs the nominal model leaves out (SPEC section 2).
 
@@ -384,6 +369,7 @@ def robust_bound_report(geometry, gains: TaskSpaceGains | None = None,
     the typical ``q~`` (the paper's RNTC errors) at which ``k2`` is taken. Returns a dict of
     named floats; docs/robust_term.md prints and discusses them.
     """
+    from .commands import four_axis_command, trajectory
     from .kinematics import jacobian
     from .nominal_model import NominalPlateModel
     gains = TaskSpaceGains() if gains is None else gains
@@ -400,8 +386,9 @@ def robust_bound_report(geometry, gains: TaskSpaceGains | None = None,
                                 "stribeck_excess", "friction_sign_worst",
                                 "legs_mass_norm", "viscous_velocity_gain", "estimation_h4",
                                 "k1", "plate_M0_norm")}
+    command = trajectory(four_axis_command(), geometry)  # the paper's Sec. 4.2 command
     for t in np.linspace(0.0, 2.0, samples):
-        q, qd, qdd = _four_axis_reference(home, t)
+        q, qd, qdd = command.evaluate(t)
         J = jacobian(geometry, q)
         ldot = J @ qd
         out["legs_inertia_gravity"] = max(out["legs_inertia_gravity"], float(np.linalg.norm(

@@ -7,9 +7,16 @@ so the plant can be exercised and benchmarked without the sensing chain.
 
 from __future__ import annotations
 
-import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+import dataclasses
+import time
+from dataclasses import dataclass
 
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from .commands import four_axis_command, trajectory
 from .geometry import PlatformGeometry
 from .kinematics import fast_kinematics
 from .sampled import SAMPLE_PERIOD
@@ -52,13 +59,78 @@ class SampledLegPD(LeafSystem):
         discrete_state.get_mutable_vector(0).SetFromVector(f)
 
 
-def sinusoidal_pose_reference(geometry: PlatformGeometry, amplitude, frequency_hz):
-    """q_d(t) = home + amplitude sin(2 pi f t) per axis (amplitude in m and rad)."""
-    amplitude = np.asarray(amplitude, dtype=float)
-    w = 2.0 * np.pi * np.asarray(frequency_hz, dtype=float)
-    home = geometry.home_pose
+def four_axis_reference(geometry: PlatformGeometry, fade_in: float = 0.5):
+    """The paper's four-axis command (SPEC 7) faded in from rest, as SampledLegPD wants it:
+    ``t -> (q_d, qdot_d)``."""
+    traj = trajectory(four_axis_command(fade_in=fade_in), geometry)
 
     def reference(t):
-        return home + amplitude * np.sin(w * t), amplitude * w * np.cos(w * t)
+        q, qd, _ = traj.evaluate(t)
+        return q, qd
 
     return reference
+
+
+@dataclass
+class LegPDRun:
+    """Logs of one :func:`simulate_leg_pd` run (rows = samples): time, task pose, leg
+    lengths, closure gap, plus the simulator (for statistics), the platform and the wall
+    time of ``Simulator.AdvanceTo`` alone."""
+
+    time: np.ndarray
+    pose: np.ndarray
+    leg_lengths: np.ndarray
+    closure_gap: np.ndarray
+    simulator: object
+    platform: object
+    advance_wall_s: float = 0.0
+
+
+def simulate_leg_pd(geometry: PlatformGeometry, config, reference, duration: float,
+                    simulator_config=None, feedforward=None, log_period: float = 1e-3,
+                    balance: bool = True, kp: float = 2.0e5, kd: float = 2.0e3) -> LegPDRun:
+    """The platform (``config``: a plant.PlantConfig) under :class:`SampledLegPD` tracking
+    ``reference`` for ``duration`` s, starting at rest at ``reference(0)``. With ``balance``
+    (bushing plants) the start is the static balance there; the PD's feed-forward is the
+    static-balance force unless ``feedforward`` is given."""
+    from .plant import add_stewart_platform, default_simulator_config  # plant imports us
+    builder = DiagramBuilder()
+    platform = add_stewart_platform(builder, geometry, config)
+    q0 = np.asarray(reference(0.0)[0], dtype=float)
+    if feedforward is None:
+        feedforward = static_balance_forces(geometry, config, q0)
+    pd = builder.AddNamedSystem("leg_pd", SampledLegPD(geometry, reference, kp=kp, kd=kd,
+                                                       feedforward=feedforward))
+    truth = platform.truth
+    builder.Connect(truth.GetOutputPort("leg_lengths"), pd.GetInputPort("leg_lengths"))
+    builder.Connect(truth.GetOutputPort("leg_velocities"), pd.GetInputPort("leg_velocities"))
+    builder.Connect(pd.GetOutputPort("force"), platform.force_input)
+    logs = {name: LogVectorOutput(truth.GetOutputPort(name), builder, log_period)
+            for name in ("task_pose", "leg_lengths", "closure_gap")}
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(simulator_config or default_simulator_config(config), simulator)
+    context = simulator.get_mutable_context()
+    plant_context = platform.plant.GetMyMutableContextFromRoot(context)
+    if balance and config.closure == "bushing":
+        platform.static_balance(plant_context, q0)
+    else:
+        platform.set_task_state(plant_context, q0)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
+    data = {name: log.FindLog(context) for name, log in logs.items()}
+    return LegPDRun(data["task_pose"].sample_times().copy(),
+                    data["task_pose"].data().T.copy(), data["leg_lengths"].data().T.copy(),
+                    data["closure_gap"].data().T.copy(), simulator, platform, wall)
+
+
+def static_balance_forces(geometry: PlatformGeometry, config, q) -> np.ndarray:
+    """Cylinder forces holding the platform of ``config`` at rest at ``q`` (computed on its
+    bushing twin when ``config`` uses ball constraints)."""
+    from .plant import add_stewart_platform
+    twin = dataclasses.replace(config, closure="bushing")
+    platform = add_stewart_platform(DiagramBuilder(), geometry, twin)
+    return platform.static_balance(platform.plant.CreateDefaultContext(),
+                                   np.asarray(q, dtype=float))

@@ -199,8 +199,10 @@ def test_end_stops_hold_a_step_into_the_stroke_ends_with_friction_on(geometry, h
     gap stays at the saturated force over the bushing's axial stiffness."""
     home = geometry.home_pose
     target = home + [0.0, 0.0, heave, 0.0, 0.0, 0.0]
+    # kd = 4000 N s/m (stable with the cylinders' viscous friction) so the rods meet the
+    # stop slowly enough for the static bound to hold through the impact.
     run = run_leg_pd(geometry, PlantConfig(), lambda t: (target if t > 0 else home,
-                                                         np.zeros(6)), 1.0)
+                                                         np.zeros(6)), 1.0, kd=4000.0)
     bound = (geometry.cylinder.effort_limit + geometry.plate_mass * GRAVITY) \
         / EndStopConfig().stiffness
     lo, hi = geometry.stroke

@@ -14,7 +14,7 @@ import numpy as np
 
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.kinematics import jacobian
-from stewart_drake.tracker import (AlphaBetaGammaGains, frequency_response, jerk_lag,
+from stewart_drake.tracker import (AlphaBetaGammaGains, frequency_response,
                                    noise_variance_ratio, sinusoid_error, transition_matrix)
 
 T = 0.003
