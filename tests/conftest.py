@@ -32,3 +32,26 @@ def random_workspace_poses(geometry: PlatformGeometry, count: int, seed: int = 0
         inside = np.all((ell > lo + margin) & (ell < hi - margin), axis=1)
         poses.extend(q[inside])
     return np.array(poses[:count])
+
+
+def add_six_rods(builder, damping, axis=(1.0, 0.0, 0.0), start=None, mass: float = 5.0):
+    """Six independent rods (``mass`` kg: rod plus the reflected rotor inertia of a
+    ball-screw cylinder) on actuated prismatic joints of a continuous plant, with native
+    joint ``damping`` (one value per rod) and initial positions ``start``: the rig of the
+    friction and end-stop tests. Returns (plant, joints); the plant is finalized."""
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
+    plant = builder.AddSystem(MultibodyPlant(0.0))
+    joints = []
+    for i in range(6):
+        rod = plant.AddRigidBody(f"rod{i}", SpatialInertia.SolidBoxWithMass(
+            mass, 0.05, 0.05, 0.05))
+        joint = plant.AddJoint(PrismaticJoint(f"slide{i}", plant.world_frame(),
+                                              rod.body_frame(), list(axis)))
+        joint.set_default_damping(float(np.broadcast_to(damping, 6)[i]))
+        if start is not None:
+            joint.set_default_translation(float(start[i]))
+        plant.AddJointActuator(f"motor{i}", joint)
+        joints.append(joint)
+    plant.Finalize()
+    return plant, joints

@@ -6,13 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from stewart_drake.end_stops import CylinderEndStops, EndStopConfig, end_stop_force
+from conftest import add_six_rods
 from stewart_drake.errors import ConfigurationError
 from stewart_drake.geometry import PlatformGeometry
 
@@ -26,18 +25,8 @@ def simulate_rods(config: EndStopConfig, start, forces, duration: float):
     ``start`` and pushed by constant ``forces``. Returns the logged (time, lengths, end-stop
     forces) at 1 ms."""
     builder = DiagramBuilder()
-    plant = builder.AddSystem(MultibodyPlant(0.0))
-    joints = []
-    for i in range(6):
-        rod = plant.AddRigidBody(f"rod{i}", SpatialInertia.SolidBoxWithMass(
-            ROD_MASS, 0.05, 0.05, 0.05))
-        joint = plant.AddJoint(PrismaticJoint(f"slide{i}", plant.world_frame(),
-                                              rod.body_frame(), [0.0, 1.0, 0.0]))
-        joint.set_default_damping(JOINT_DAMPING)
-        joint.set_default_translation(start[i])
-        plant.AddJointActuator(f"motor{i}", joint)
-        joints.append(joint)
-    plant.Finalize()
+    plant, joints = add_six_rods(builder, JOINT_DAMPING, axis=(0.0, 1.0, 0.0), start=start,
+                                 mass=ROD_MASS)
     stops = builder.AddSystem(CylinderEndStops(
         config, STROKE, [j.position_start() for j in joints],
         [j.velocity_start() for j in joints], plant.num_positions(), plant.num_velocities()))

@@ -10,13 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from conftest import add_six_rods
 from stewart_drake.errors import ConfigurationError
 from stewart_drake.friction import (CylinderFriction, FrictionConfig, dry_friction_force,
                                     friction_force)
@@ -28,17 +27,7 @@ def simulate_rods(config: FrictionConfig, forces, duration: float, ramp: float =
     """Push six resting rods with actuator ``forces`` (reached linearly over ``ramp`` s,
     then held); return (positions, speeds) at ``duration``."""
     builder = DiagramBuilder()
-    plant = builder.AddSystem(MultibodyPlant(0.0))
-    joints = []
-    for i in range(6):
-        rod = plant.AddRigidBody(f"rod{i}", SpatialInertia.SolidBoxWithMass(
-            ROD_MASS, 0.05, 0.05, 0.05))
-        joint = plant.AddJoint(PrismaticJoint(f"slide{i}", plant.world_frame(),
-                                              rod.body_frame(), [1.0, 0.0, 0.0]))
-        joint.set_default_damping(config.viscous[i])
-        plant.AddJointActuator(f"motor{i}", joint)
-        joints.append(joint)
-    plant.Finalize()
+    plant, joints = add_six_rods(builder, config.viscous, mass=ROD_MASS)
     friction = builder.AddSystem(CylinderFriction(
         config, [j.velocity_start() for j in joints], plant.num_positions(),
         plant.num_velocities()))
