@@ -94,9 +94,10 @@ def default_simulator_config(config: PlantConfig = None) -> SimulatorConfig:
 
     Bushing plant: fixed-step ``semi_explicit_euler`` at 0.5 ms, one derivative
     evaluation per step. Against ``radau3`` at accuracy 1e-6 the plate pose differs by
-    about 1e-6 m / 1e-5 rad on the paper's commands (tests/test_plant.py), and it runs
-    about twice as fast as ``radau3`` at 1e-3, whose finite-difference Jacobians cost 56
-    derivative evaluations each (benchmarks/plant_benchmark.py). The discrete plant
+    less than 1e-5 m / 1e-5 rad on the four-axis command with friction off
+    (tests/test_plant.py), 6e-6 m / 2.6e-5 rad with it (the explicit bristle update), and
+    it runs about twice as fast as ``radau3`` at 1e-3, whose finite-difference Jacobians
+    cost 56 derivative evaluations each (benchmarks/plant_benchmark.py). The discrete plant
     steps itself (SAP); the integrator only carries the friction's bristle states.
     """
     config = PlantConfig() if config is None else config
