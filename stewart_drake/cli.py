@@ -253,8 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="the main job: every paper experiment, all "
                                          "controllers, figures and report",
-                       description="Run single_axis_roll and four_axis under RNTC, NCFFC, "
-                                   "PIDFFC and PID in parallel; write Figs. 5-13, a bar chart, "
+                       description="Run single_axis_roll, four_axis and (beyond the "
+                                   "paper) four_axis_payload under RNTC, NCFFC, PIDFFC and "
+                                   "PID in parallel; write Figs. 5-13, a bar chart, "
                                    "report.md and report.json.")
     p.add_argument("--out", metavar="DIR", default="results/reproduce",
                    help="output folder (default: results/reproduce)")

@@ -2,10 +2,11 @@
 four controllers, run in parallel, then the figures (Figs. 5-13), ``report.json`` and
 ``report.md``.
 
-Runs: ``single_axis_roll`` (roll 5 deg / 0.5 Hz, Figs. 8-10) and ``four_axis`` (Figs. 11-13),
-each under RNTC, NCFFC, PIDFFC and PID. The checks reuse them where the paper's command is
-the same: Fig. 5 (estimator) = four-axis RNTC, Fig. 6 (rate gyro) = single-axis-roll RNTC,
-Fig. 7 (PID vs PIDFFC) = single-axis-roll PID and PIDFFC.
+Runs: ``single_axis_roll`` (roll 5 deg / 0.5 Hz, Figs. 8-10), ``four_axis`` (Figs. 11-13)
+and, beyond the paper, ``four_axis_payload`` (the same command with a payload that only the
+plant knows), each under RNTC, NCFFC, PIDFFC and PID. The checks reuse them where the
+paper's command is the same: Fig. 5 (estimator) = four-axis RNTC, Fig. 6 (rate gyro) =
+single-axis-roll RNTC, Fig. 7 (PID vs PIDFFC) = single-axis-roll PID and PIDFFC.
 
 Everything is validated before anything is written; each run is saved atomically into
 ``<out>/runs/<experiment>_<controller>/`` (runner.save_results) and a failed or diverged run
