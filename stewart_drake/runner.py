@@ -28,6 +28,7 @@ from .visualization import finish_recording, start_meshcat, start_recording
 #: The run is stopped as diverged past these tracking errors (m, rad) or on a NaN.
 DIVERGENCE_LIMITS = np.array([0.05, 0.05, 0.05, 0.35, 0.35, 0.35])
 PROGRESS_INTERVAL = 0.1  # s of simulated time between progress callbacks
+MONITOR_PERIOD = 0.03  # s of simulated time between divergence checks
 
 
 @dataclass
@@ -54,11 +55,12 @@ def _divergence_monitor(loop: ClosedLoop, tripped: list):
     """A Simulator monitor that stops the run on a NaN state or a tracking error past
     DIVERGENCE_LIMITS; it appends its reason to ``tripped`` so the run is marked diverged.
 
-    The Simulator calls it after every integrator step (0.5 ms); it looks once per
-    sample period (3 ms), soon enough and off the hot path.
+    The Simulator calls it after every integrator step (0.5 ms); it looks every
+    ``MONITOR_PERIOD`` (30 ms: a diverging 3 ms loop grows far slower than that, and the
+    check costs a trajectory evaluation), soon enough and off the hot path.
     """
     plant, truth = loop.platform.plant, loop.platform.truth
-    period, next_check = loop.command.period, [0.0]
+    period, next_check = MONITOR_PERIOD, [0.0]
 
     def fail(reason: str):
         tripped.append(reason)

@@ -70,13 +70,15 @@ def test_fade_in_starts_at_rest_and_ends_on_the_command(geometry):
 
 
 def test_scalar_and_vector_evaluation_agree(geometry):
+    """The scalar fast path (plain floats, the 3 ms source's) and the array path agree to
+    rounding, inside and after the fade-in."""
     traj = trajectory(_mixed_command(0.4), geometry)
     t = np.array([0.0, 0.1, 0.35, 2.0])
     batch = traj.evaluate(t)
     for k, tk in enumerate(t):
         for a, b in zip(traj.evaluate(tk), batch):
             assert a.shape == (6,)
-            np.testing.assert_array_equal(a, b[k])
+            np.testing.assert_allclose(a, b[k], rtol=1e-14, atol=1e-15)
 
 
 def test_presets_in_si(geometry):
