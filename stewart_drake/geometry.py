@@ -97,7 +97,8 @@ class PlatformGeometry:
     def validate(self) -> None:
         """Check every field; ConfigurationError names the first one out of range."""
         self.cylinder.validate()
-        for name in ("base_radius", "top_radius", "plate_mass", "home_length"):
+        for name in ("base_radius", "top_radius", "plate_mass", "home_length", "plate_radius",
+                     "plate_thickness"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, f"geometry.{name}", value, "> 0")
         for name in ("base_pair_half_angle_deg", "top_pair_half_angle_deg"):

@@ -8,6 +8,7 @@ so the plant can be exercised and benchmarked without the sensing chain.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 
@@ -17,6 +18,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
 from .commands import four_axis_command, trajectory
+from .errors import require
 from .geometry import PlatformGeometry
 from .kinematics import fast_kinematics
 from .sampled import SAMPLE_PERIOD
@@ -40,8 +42,12 @@ class SampledLegPD(LeafSystem):
         super().__init__()
         self._g, self._reference = geometry, pose_reference
         self._kinematics = fast_kinematics(geometry)
+        for name, value in (("kp", kp), ("kd", kd)):
+            require(math.isfinite(value) and value >= 0, f"leg_pd.{name}", value, ">= 0")
         self._kp, self._kd = kp, kd
         self._f0 = np.zeros(6) if feedforward is None else np.asarray(feedforward, float)
+        require(self._f0.shape == (6,) and bool(np.all(np.isfinite(self._f0))),
+                "leg_pd.feedforward", self._f0.tolist(), "6 finite forces (N)")
         self._limit = geometry.cylinder.effort_limit
         self.DeclareVectorInputPort("leg_lengths", 6)
         self.DeclareVectorInputPort("leg_velocities", 6)
