@@ -143,6 +143,10 @@ class TaskSpaceController(ForceController):
 
     (the ``max`` writes Eq. 15's two cases at once; ``v2`` is continuous at
     ``||w2|| = eps2``). ``J_e^-T`` is applied by solving with ``J_e^T`` (no inverse).
+
+    Beyond the paper, ``gains.Ki`` > 0 adds ``- Ki x`` inside the bracket, with
+    ``x_{k+1} = x_k + T q~_k`` in the discrete state (integration stops while any cylinder
+    is saturated: anti-windup).
     """
 
     def __init__(self, geometry: PlatformGeometry, gains: TaskSpaceGains,
@@ -152,6 +156,8 @@ class TaskSpaceController(ForceController):
         gains.validate()
         self.gains, self.robust = gains, robust
         self._Kp, self._Kv, self._S = gains.Kp_array, gains.Kv_array, gains.S_array
+        self._Ki = gains.Ki_array
+        self._integrates = bool(np.any(self._Ki > 0))
         if robust is not None and robust.is_active:
             robust.validate()
             self._r0, self._r1 = float(robust.r0), float(robust.r1)
@@ -162,7 +168,7 @@ class TaskSpaceController(ForceController):
         self.model = NominalPlateModel(geometry) if model is None else model
         self._q_hat = self.DeclareVectorInputPort("q_hat", 6)
         self._qdot_hat = self.DeclareVectorInputPort("qdot_hat", 6)
-        self._finish_declaration(0)
+        self._finish_declaration(6 if self._integrates else 0)
 
     @property
     def is_robust(self) -> bool:
@@ -191,10 +197,17 @@ class TaskSpaceController(ForceController):
         v2, w2_norm = self.robust_term(q_err, qdot_err, s)
         tau = (G0 + M0 @ (qddot_d - S * qdot_err) + C0 @ (qdot_d - S * q_err)
                - self._Kp @ q_err - self._Kv @ qdot_err + v2)
+        if self._integrates:
+            tau = tau - self._Ki * extra
         force = solve_transposed(self.jacobian(q), tau)
         if force is not None and self._ff is not None:
             force = force + self.friction_feed_forward(self.desired_leg_motion(q_d, qdot_d)[1])
-        return force, s, w2_norm, v2, None
+        return force, s, w2_norm, v2, q_err
+
+    def _advance(self, extra, memo, saturated):
+        if not self._integrates or saturated.any():
+            return extra
+        return extra + self.period * memo
 
 
 class JointSpacePidController(ForceController):

@@ -90,11 +90,17 @@ def k3_lower_bound(k1: float, k2: float) -> float:
 # --------------------------------------------------------------------------------------
 @dataclass
 class TaskSpaceGains:
-    """``Kp2``, ``Kv2``, ``S2`` of Eq. 13 (paper Sec. 4.2). ``S`` is the diagonal of ``S2``."""
+    """``Kp2``, ``Kv2``, ``S2`` of Eq. 13 (paper Sec. 4.2). ``S`` is the diagonal of ``S2``.
+
+    ``Ki`` (diagonal, N/(m s), N/(rad s)) adds an integral of the pose error to Eq. 13:
+    beyond the paper, whose Lyapunov analysis does not cover it; zero (the default) is the
+    paper's law.
+    """
 
     Kp: list[list[float]] = field(default_factory=lambda: [list(r) for r in PAPER_KP])
     Kv: list[list[float]] = field(default_factory=lambda: [list(r) for r in PAPER_KV])
     S: list[float] = field(default_factory=lambda: [10.0] * 6)
+    Ki: list[float] = field(default_factory=lambda: [0.0] * 6)
 
     def __post_init__(self):
         self.validate()
@@ -106,6 +112,9 @@ class TaskSpaceGains:
         require(S.shape == (6,), f"{prefix}.S", self.S, "a list of 6 values (diagonal of S2)")
         for i, s in enumerate(S):
             require(math.isfinite(s) and s > 0, f"{prefix}.S[{i}]", float(s), "> 0")
+        require(len(self.Ki) == 6, f"{prefix}.Ki", self.Ki, "a list of 6 values (diagonal)")
+        for i, ki in enumerate(self.Ki):
+            require(math.isfinite(ki) and ki >= 0, f"{prefix}.Ki[{i}]", float(ki), ">= 0")
         for name, K in (("Kp", Kp), ("Kv", Kv)):
             require_symmetric(f"{prefix}.{name}", K)
             require_positive_definite(f"{prefix}.{name}", K)
@@ -126,6 +135,10 @@ class TaskSpaceGains:
     @property
     def S_array(self) -> np.ndarray:
         return np.asarray(self.S, dtype=float)
+
+    @property
+    def Ki_array(self) -> np.ndarray:
+        return np.asarray(self.Ki, dtype=float)
 
 
 @dataclass

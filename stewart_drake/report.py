@@ -28,7 +28,9 @@ MEASURES = {"max_translation_mm": ("translational", "mm"),
             "max_rotation_deg": ("rotational", "deg")}
 TITLES = {"single_axis_roll": "single-axis roll (Figs. 8-10)",
           "four_axis": "four-axis (Figs. 11-13)",
-          "four_axis_payload": "four-axis with an unmodelled payload (beyond the paper)"}
+          "four_axis_payload": "four-axis with an unmodelled payload (beyond the paper)",
+          "four_axis_payload_integral": "the payload run, RNTC with a task-space integral "
+                                        "term (beyond the paper)"}
 #: What the simulated plant leaves out or adds compared with the hardware (SPEC 2, 3, 6).
 SIMULATION_DIFFERENCES = (
     "the simulated plant has exactly the geometry the controllers use and no amplifier or "
@@ -347,7 +349,14 @@ def _payload_sentences(data: dict) -> list[str]:
         out.append("The payload's weight is a static load: PIDFFC's integral action removes "
                    "its offset, while the task-space laws (PD plus a robust term bounded for "
                    "stability at 3 ms, docs/robust_term.md) keep a heave offset of about "
-                   "weight / Kp_z; that is where a task-space integral term would pay off.")
+                   "weight / Kp_z.")
+    integral = data["experiments"].get("four_axis_payload_integral", {}).get("RNTC", {})
+    if "RNTC" in usable and all(_finite(integral.get(m)) for m in measures):
+        before, after = loaded["RNTC"], integral
+        out.append(f"With a task-space integral term added to RNTC (diagrams/"
+                   f"four_axis_payload_integral.yaml), the payload run's errors go from "
+                   f"{_fmt(before[measures[0]])} mm / {_fmt(before[measures[1]])} deg to "
+                   f"{_fmt(after[measures[0]])} mm / {_fmt(after[measures[1]])} deg.")
     return out
 
 

@@ -35,6 +35,9 @@ from .runner import check_output_dir, run_scenario
 from .scenarios import SCENARIO_DIR, Scenario, load_scenario
 
 EXPERIMENTS = ("single_axis_roll", "four_axis", "four_axis_payload")
+#: Beyond the paper: (scenario file, controller) runs that only one controller makes sense
+#: for; the scenario file sets that controller's extra gains.
+EXTENSION_RUNS = (("four_axis_payload_integral", "RNTC"),)
 #: The run whose Meshcat animation is saved as a self-contained replay.html.
 HTML_REPLAY_RUN = ("four_axis", "RNTC")
 DEFAULT_OUT = Path("results") / "reproduce"
@@ -110,9 +113,9 @@ class Reproduction:
 def plan(duration: float | None = None, metrics_start: float | None = None,
          html_replay: bool = True) -> list[RunSpec]:
     """Every run of the main job, four-axis first (it holds the replay)."""
-    return [RunSpec(e, c, duration, metrics_start,
-                    html_replay and (e, c) == HTML_REPLAY_RUN)
-            for e in reversed(EXPERIMENTS) for c in CONTROLLER_KINDS]
+    pairs = [(e, c) for e in reversed(EXPERIMENTS) for c in CONTROLLER_KINDS]
+    return [RunSpec(e, c, duration, metrics_start, html_replay and (e, c) == HTML_REPLAY_RUN)
+            for e, c in pairs + list(EXTENSION_RUNS)]
 
 
 def run_one(spec: RunSpec, runs_dir) -> RunOutcome:
@@ -284,11 +287,13 @@ def reproduce(out_dir=DEFAULT_OUT, jobs: int | None = None, duration: float | No
                 "metrics_start_s": {k: s.logging.metrics_start for k, s in scenarios.items()},
                 "jobs": jobs, "runs_wall_time_s": wall,
                 "payload_mass_kg": scenarios["four_axis_payload_RNTC"].plant.payload_mass}
-    summaries = {e: {c: dict(outcomes[(e, c)].summary, status=outcomes[(e, c)].status,
-                             message=outcomes[(e, c)].message,
-                             run_dir=os.path.relpath(outcomes[(e, c)].out_dir or
-                                                     out_dir / "runs" / f"{e}_{c}", out_dir))
-                     for c in CONTROLLER_KINDS} for e in EXPERIMENTS}
+    summaries = {}
+    order = EXPERIMENTS + tuple(e for e, _ in EXTENSION_RUNS)
+    for (e, c), outcome in sorted(outcomes.items(), key=lambda item: (
+            order.index(item[0][0]), CONTROLLER_KINDS.index(item[0][1]))):
+        summaries.setdefault(e, {})[c] = dict(
+            outcome.summary, status=outcome.status, message=outcome.message,
+            run_dir=os.path.relpath(outcome.out_dir or out_dir / "runs" / f"{e}_{c}", out_dir))
     controller_configs = {kind: scenarios[f"four_axis_{kind}"].controller
                           for kind in CONTROLLER_KINDS}
     data = report.build(summaries, checks(outcomes, scenarios), controller_configs, settings,

@@ -173,6 +173,32 @@ def test_pid_integral_accumulates_T_e_per_step():
     np.testing.assert_allclose(force, 267.0 * (100.0 * e + 800.0 * 3 * T * e), rtol=1e-9)
 
 
+def test_task_space_integral_adds_minus_ki_x_and_accumulates_T_q_tilde():
+    """Beyond the paper: with Ki > 0, RNTC's bracket gains -Ki x, x_{k+1} = x_k + T q~_k;
+    with every Ki zero it is the paper's law (checked by the tests above)."""
+    ki = np.array([2e5, 2e5, 1.25e6, 1e4, 1e4, 7e3])
+    robust = RobustTermConfig()
+    system, context = build("RNTC", robust=robust,
+                            task_space=TaskSpaceGains(Ki=ki.tolist()))
+    inputs = task_inputs()
+    evaluate(system, context, inputs)
+    q_tilde = Q_HAT - Q_D
+    for step in range(1, 4):
+        update = system.EvalUniquePeriodicDiscreteUpdate(context)
+        context.SetDiscreteState(update.get_vector(0).CopyToVector())
+        np.testing.assert_allclose(system.get_state(context)[6:12], step * T * q_tilde,
+                                   rtol=1e-12)
+    force = evaluate(system, context, inputs)["force"]
+    paper_force, *_ = expected_rntc(Q_HAT, QDOT_HAT, REFERENCE, robust)
+    integral_force = np.linalg.solve(jacobian(GEOMETRY, Q_HAT).T, -ki * 3 * T * q_tilde)
+    np.testing.assert_allclose(force, paper_force + integral_force, rtol=1e-9, atol=1e-7)
+
+
+def test_negative_task_space_ki_is_refused():
+    with pytest.raises(ConfigurationError, match=r"task_space.Ki\[2\]"):
+        TaskSpaceGains(Ki=[0.0, 0.0, -1.0, 0.0, 0.0, 0.0])
+
+
 def test_saturation_clips_at_effort_limit_and_flags_it_and_stops_windup():
     system, context = build("PID")
     e = np.array([0.05, -0.05, 1e-4, 0.0, 0.0, 0.0])  # 5 cm: 267 * 100 * 0.05 = 1335 N...

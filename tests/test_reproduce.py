@@ -31,7 +31,8 @@ def test_reproduce_exits_zero_and_writes_everything(reproduced):
     assert {p.name for p in out.iterdir()} == set(FIGURES) | {"report.json", "report.md",
                                                               "runs"}
     runs = {p.name for p in (out / "runs").iterdir()}
-    assert runs == {f"{e}_{c}" for e in reproduce.EXPERIMENTS for c in CONTROLLER_KINDS}
+    assert runs == {f"{e}_{c}" for e in reproduce.EXPERIMENTS for c in CONTROLLER_KINDS} | {
+        f"{e}_{c}" for e, c in reproduce.EXTENSION_RUNS}
 
 
 def test_report_json_shape(reproduced):
