@@ -1,7 +1,8 @@
 # Beyond the paper: four_axis_payload under RNTC with an integral of the pose error added to
 # Eq. 13 (controller.task_space.Ki, diagonal; zero in the paper). The integral time constants
-# Kp / Ki are about 0.2 s on every axis, well below the loop's bandwidth; it removes the heave
-# offset that the payload's (and the legs') unmodelled weight leaves under a PD-type law.
+# Kp / Ki are 0.15-0.35 s (corner frequencies well below the loop's bandwidth); it removes
+# the heave offset that the payload's (and the legs') unmodelled weight leaves under a
+# PD-type law.
 name: four_axis_payload_integral
 description: "Beyond the paper: the payload run under RNTC with a task-space integral term."
 duration: 5.0

@@ -255,8 +255,9 @@ def build_parser() -> argparse.ArgumentParser:
                                          "controllers, figures and report",
                        description="Run single_axis_roll, four_axis and (beyond the "
                                    "paper) four_axis_payload under RNTC, NCFFC, PIDFFC and "
-                                   "PID in parallel; write Figs. 5-13, a bar chart, "
-                                   "report.md and report.json.")
+                                   "PID, and the payload run under RNTC with a task-space "
+                                   "integral term, in parallel; write Figs. 5-13, a bar "
+                                   "chart, report.md and report.json.")
     p.add_argument("--out", metavar="DIR", default="results/reproduce",
                    help="output folder (default: results/reproduce)")
     p.add_argument("--jobs", type=_jobs, metavar="N",

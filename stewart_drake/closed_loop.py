@@ -68,16 +68,15 @@ class ClosedLoop:
         return self.trajectory.evaluate(0.0)[0]
 
     def initialize(self, root_context) -> None:
-        """Plant at the command's pose at t = 0 (in static balance when it starts at rest),
-        the sensor holding its lengths and the estimator at rest there."""
+        """Plant at the command's pose at t = 0 (in static balance when it starts at rest)
+        and the estimator at rest there; the sensor reads the initial lengths itself at
+        ``Simulator.Initialize``."""
         q0, qdot0, _ = self.trajectory.evaluate(0.0)
         plant_context = self.platform.plant.GetMyMutableContextFromRoot(root_context)
         if self.platform.config.closure == "bushing" and not np.any(qdot0):
             self.platform.static_balance(plant_context, q0)
         else:
             self.platform.set_task_state(plant_context, q0, qdot0)
-        self.sensor.set_initial_lengths(self.sensor.GetMyMutableContextFromRoot(root_context),
-                                        inverse_kinematics(self.scenario.geometry, q0))
         self.estimator.set_initial_pose(
             self.estimator.GetMyMutableContextFromRoot(root_context), q0)
 

@@ -265,7 +265,9 @@ def forward_kinematics_batch(geometry: PlatformGeometry, lengths, q_guess=None,
                              tol: float = 1e-7, max_iterations: int = 20) -> FKBatchResult:
     """:func:`forward_kinematics` for N length vectors at once, vectorised over N.
 
-    ``q_guess`` is (6,), (N, 6) or None (home). Same guards as the single solve; each row
+    ``q_guess`` is (6,), (N, 6) or None (home). The same guards as the single solve, but
+    singularity is judged by the Hadamard ratio ``|det J| / prod ||J_i||`` <
+    ``SINGULAR_HADAMARD`` at every iterate (one LU per row instead of an SVD); each row
     stops updating as soon as it converges or fails.
     """
     lengths = np.atleast_2d(np.asarray(lengths, dtype=float))

@@ -4,7 +4,8 @@ four controllers, run in parallel, then the figures (Figs. 5-13), ``report.json`
 
 Runs: ``single_axis_roll`` (roll 5 deg / 0.5 Hz, Figs. 8-10), ``four_axis`` (Figs. 11-13)
 and, beyond the paper, ``four_axis_payload`` (the same command with a payload that only the
-plant knows), each under RNTC, NCFFC, PIDFFC and PID. The checks reuse them where the
+plant knows), each under RNTC, NCFFC, PIDFFC and PID, plus ``EXTENSION_RUNS`` (the
+payload run under RNTC with a task-space integral term). The checks reuse them where the
 paper's command is the same: Fig. 5 (estimator) = four-axis RNTC, Fig. 6 (rate gyro) =
 single-axis-roll RNTC, Fig. 7 (PID vs PIDFFC) = single-axis-roll PID and PIDFFC.
 
@@ -112,7 +113,8 @@ class Reproduction:
 
 def plan(duration: float | None = None, metrics_start: float | None = None,
          html_replay: bool = True) -> list[RunSpec]:
-    """Every run of the main job, four-axis first (it holds the replay)."""
+    """Every run of the main job: the experiments (last first) under each controller, then
+    the extension runs."""
     pairs = [(e, c) for e in reversed(EXPERIMENTS) for c in CONTROLLER_KINDS]
     return [RunSpec(e, c, duration, metrics_start, html_replay and (e, c) == HTML_REPLAY_RUN)
             for e, c in pairs + list(EXTENSION_RUNS)]

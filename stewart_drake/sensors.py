@@ -144,7 +144,9 @@ class LengthSensor(_SampleAndHoldSensor):
     """Six cylinder encoders. Input ``true_lengths`` (6, m); output ``measured_lengths``
     (6, m), the held sample ``round((l(t_k) + noise_k) / resolution) * resolution``.
 
-    ``initial_lengths`` (default zeros) is what the output holds before the first sample.
+    ``initial_lengths`` (default zeros) is what the output holds in a fresh context; at
+    ``Simulator.Initialize`` the sensor replaces it by the noiseless, quantised reading of
+    the initial state (so nothing downstream sees a made-up value at t = 0).
     """
 
     def __init__(self, config: LengthSensorConfig | None = None, initial_lengths=None):
@@ -158,7 +160,8 @@ class LengthSensor(_SampleAndHoldSensor):
                              np.zeros(6) if initial_lengths is None else initial_lengths)
 
     def set_initial_lengths(self, context, lengths) -> None:
-        """Set the reading held before the first sample (in this system's context)."""
+        """Set the reading held in ``context`` (this system's) until the next sample or
+        ``Simulator.Initialize``, whichever comes first."""
         self.set_held_value(context, lengths)
 
     def _true_value(self, context) -> np.ndarray:

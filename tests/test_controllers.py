@@ -194,6 +194,15 @@ def test_task_space_integral_adds_minus_ki_x_and_accumulates_T_q_tilde():
     np.testing.assert_allclose(force, paper_force + integral_force, rtol=1e-9, atol=1e-7)
 
 
+def test_task_space_integral_stops_while_a_cylinder_is_saturated():
+    system, context = build("NCFFC", task_space=TaskSpaceGains(Ki=[1e5] * 6))
+    heave = np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0])  # 5 cm: Kp_z q~ = 12,500 N of heave
+    out = evaluate(system, context, task_inputs(q=Q_D + heave))
+    assert out["saturated"].any()
+    update = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
+    np.testing.assert_array_equal(update[6:12], np.zeros(6))  # no integration: anti-windup
+
+
 def test_negative_task_space_ki_is_refused():
     with pytest.raises(ConfigurationError, match=r"task_space.Ki\[2\]"):
         TaskSpaceGains(Ki=[0.0, 0.0, -1.0, 0.0, 0.0, 0.0])

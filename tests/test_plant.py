@@ -146,9 +146,8 @@ def test_bushing_and_ball_constraint_plants_agree(geometry, frictionless_bushing
 
 
 def test_default_integrator_agrees_with_radau3_at_1e_6(geometry):
-    """Friction off: with the LuGre friction on, the same comparison measured 5.2e-6 m and
-    2.4e-5 rad (radau3 then takes 12 s for 1 s); halving the default step moves the pose by
-    3e-6 m and 1.3e-5 rad, so the default's own error is about that size."""
+    """Friction off: with the LuGre friction on, the same comparison measured 6.2e-6 m and
+    2.6e-5 rad (radau3 then takes 12 s for 1 s), the explicit bristle update's error."""
     config = PlantConfig(friction=NO_FRICTION)
     radau = SimulatorConfig(integration_scheme="radau3", accuracy=1e-6, max_step_size=0.003,
                             target_realtime_rate=0.0, publish_every_time_step=False)

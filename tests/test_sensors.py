@@ -109,7 +109,25 @@ def test_same_seed_same_sequence_other_seed_other_sequence():
     assert np.mean(run(5, PERIOD) != reference) > 0.5
 
 
-def test_initial_lengths_are_held_until_the_first_sample():
+def test_initialize_holds_the_noiseless_reading_of_the_initial_state():
+    """Before the first sample at t = 0 is committed, Simulator.Initialize replaces the
+    placeholder by round(l(0) / resolution) * resolution, without noise or counter."""
+    config = LengthSensorConfig(noise_std=1e-3)  # noise that would show if it were used
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource(L0))
+    sensor = builder.AddSystem(LengthSensor(config, initial_lengths=np.zeros(6)))
+    builder.Connect(source.get_output_port(0), sensor.get_input_port(0))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    context = sensor.GetMyContextFromRoot(simulator.get_context())
+    np.testing.assert_allclose(sensor.get_output_port(0).Eval(context),
+                               np.round(L0 / config.resolution) * config.resolution,
+                               rtol=0, atol=1e-15)
+    assert sensor.sample_count(context) == 0
+
+
+def test_initial_lengths_are_held_in_a_fresh_context():
     sensor = LengthSensor(LengthSensorConfig(), initial_lengths=np.full(6, 0.4))
     context = sensor.CreateDefaultContext()
     np.testing.assert_array_equal(sensor.get_output_port(0).Eval(context), np.full(6, 0.4))
