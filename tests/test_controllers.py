@@ -196,7 +196,7 @@ def test_task_space_integral_adds_minus_ki_x_and_accumulates_T_q_tilde():
 
 def test_task_space_integral_stops_while_a_cylinder_is_saturated():
     system, context = build("NCFFC", task_space=TaskSpaceGains(Ki=[1e5] * 6))
-    heave = np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0])  # 5 cm: Kp_z q~ = 12,500 N of heave
+    heave = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])  # 10 cm: Kp_z q~ = 25,000 N of heave
     out = evaluate(system, context, task_inputs(q=Q_D + heave))
     assert out["saturated"].any()
     update = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
