@@ -58,20 +58,26 @@ def length_errors(time: np.ndarray, ik_of_estimate: np.ndarray, measured: np.nda
                   home_length: float, title: str, path,
                   metrics_start: float | None = None, limit_percent: float = 0.1) -> Path:
     """Fig. 5: IK of the estimated pose minus the measured cylinder lengths, per leg, in % of
-    the home length, with the paper's 0.1 % bound."""
+    the home length. The axes are scaled to the data (the paper's 0.1 % bound is drawn only
+    when it is within a decade of it, and always quoted in the titles)."""
     percent = (ik_of_estimate - measured) / home_length * 100.0
+    peak = float(np.max(np.abs(percent))) if percent.size else 0.0
     fig, axes = plt.subplots(3, 2, figsize=(10, 6.4), sharex=True, sharey=True)
+    label = f"% of {home_length * 1e3:g} mm"
     for leg, ax in enumerate(axes.flat):
         ax.plot(time, percent[:, leg], lw=0.8)
-        for sign in (-1, 1):
-            ax.axhline(sign * limit_percent, color="C3", ls="--", lw=0.8)
+        if peak > 0.1 * limit_percent:
+            for sign in (-1, 1):
+                ax.axhline(sign * limit_percent, color="C3", ls="--", lw=0.8)
         _mark_window(ax, metrics_start)
-        ax.set_title(f"leg {leg + 1}", fontsize=10)
-        ax.set_ylabel("% of 435 mm" if leg % 2 == 0 else "")
+        ax.set_title(f"leg {leg + 1}: max {np.max(np.abs(percent[:, leg])):.2g} %",
+                     fontsize=10)
+        ax.set_ylabel(label if leg % 2 == 0 else "")
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
-    fig.suptitle(title, fontsize=11)
+    fig.suptitle(f"{title}\nlargest {peak:.2g} % (paper's bound: {limit_percent:g} %)",
+                 fontsize=11)
     return _finish(fig, path)
 
 
