@@ -19,7 +19,9 @@ from .gains import CONTROLLER_KINDS
 
 PROG = "stewart-drake"
 USER_ERROR, RUN_FAILED = 2, 1
-DIAGRAM_OUT = Path(__file__).resolve().parents[1] / "diagrams" / "closed_loop.svg"
+#: In a source checkout, the repository's diagrams/ folder; otherwise the current folder.
+_REPO_DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
+DIAGRAM_OUT = (_REPO_DIAGRAMS if _REPO_DIAGRAMS.is_dir() else Path.cwd()) / "closed_loop.svg"
 
 
 class ProgressBar:

@@ -26,7 +26,9 @@ from .errors import require
 from .geometry import PlatformGeometry
 from .kinematics import rpy_from_rotation
 
-REPO_MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "stewart_platform.sdf"
+#: models/stewart_platform.sdf (stewart_drake/data/models links to the top-level folder, so
+#: installed packages carry it too).
+REPO_MODEL_PATH = Path(__file__).resolve().parent / "data" / "models" / "stewart_platform.sdf"
 MODEL_NAME = "stewart_platform"
 CLOSURES = ("bushing", "ball_constraint")
 

@@ -25,7 +25,7 @@ from .sampled import SAMPLE_PERIOD
 from .sensors import LengthSensorConfig, RateGyroConfig
 
 #: Where the paper's experiments live (the repository's diagrams/ folder).
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "diagrams"
+SCENARIO_DIR = Path(__file__).resolve().parent / "data" / "diagrams"  # -> ../diagrams
 
 
 @dataclass
