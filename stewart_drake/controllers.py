@@ -254,11 +254,6 @@ class JointSpacePidController(ForceController):
         winding_up = (saturated > 0.0) & (e * force > 0.0)
         return np.where(winding_up, extra, extra + self.period * e)
 
-    @property
-    def integral_slice(self) -> slice:
-        """Where the integral sits in the discrete state (after the held force)."""
-        return slice(6, 12)
-
 
 def make_controller(config: ControllerConfig, geometry: PlatformGeometry,
                     period: float = SAMPLE_PERIOD) -> ForceController:
