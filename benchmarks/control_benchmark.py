@@ -123,7 +123,8 @@ def main(argv=None) -> None:
     for kind, us in result["controllers_us"].items():
         print(f"{kind:6s} update         {us:8.1f} us")
     print(f"RNTC closed loop      {result['closed_loop_realtime_factor']:8.2f} x realtime "
-          f"({result['closed_loop_simulated_s']:.1f} s in {result['closed_loop_wall_time_s']:.2f} s)")
+          f"({result['closed_loop_simulated_s']:.1f} s in "
+          f"{result['closed_loop_wall_time_s']:.2f} s)")
     print(f"PIDFFC closed loop    {result['pidffc_realtime_factor']:8.2f} x realtime")
 
 

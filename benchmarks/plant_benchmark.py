@@ -18,12 +18,14 @@ import time
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
+from stewart_drake.geometry import PlatformGeometry  # noqa: E402
+from stewart_drake.kinematics import (  # noqa
+    forward_kinematics,
+    forward_kinematics_batch,
+    inverse_kinematics,
+)
 from stewart_drake.leg_pd import four_axis_reference  # noqa: E402
 from stewart_drake.leg_pd import simulate_leg_pd as run_leg_pd  # noqa: E402
-
-from stewart_drake.geometry import PlatformGeometry  # noqa: E402
-from stewart_drake.kinematics import (forward_kinematics, forward_kinematics_batch,  # noqa
-                                      inverse_kinematics)
 from stewart_drake.plant import PlantConfig  # noqa: E402
 
 

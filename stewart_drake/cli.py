@@ -198,6 +198,7 @@ def cmd_reproduce(args) -> int:
 
 def cmd_diagram(args) -> int:
     import pydot
+
     from .closed_loop import build_closed_loop
     from .scenarios import load_scenario
     scenario = load_scenario(_resolve_scenario(args.scenario)) if args.scenario else \

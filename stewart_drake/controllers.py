@@ -31,9 +31,13 @@ import math
 
 import numpy as np
 
-
-from .gains import (ControllerConfig, FrictionFeedForwardConfig, JointPidGains,
-                    RobustTermConfig, TaskSpaceGains)
+from .gains import (
+    ControllerConfig,
+    FrictionFeedForwardConfig,
+    JointPidGains,
+    RobustTermConfig,
+    TaskSpaceGains,
+)
 from .geometry import PlatformGeometry
 from .kinematics import fast_kinematics, lu_solve
 from .nominal_model import NominalPlateModel

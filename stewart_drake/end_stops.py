@@ -18,8 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import require
-from .force_elements import NUMPY, LegForceLaw, build_leg_force_element, \
-    build_zero_force_element
+from .force_elements import NUMPY, LegForceLaw, build_leg_force_element, build_zero_force_element
 
 
 @dataclass

@@ -28,8 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import require
-from .force_elements import NUMPY, LegForceLaw, build_leg_force_element, \
-    build_zero_force_element
+from .force_elements import NUMPY, LegForceLaw, build_leg_force_element, build_zero_force_element
 
 #: One value per cylinder, spread over the paper's ranges (Sec. 4.2).
 PAPER_COULOMB = [32.0, 43.0, 54.0, 66.0, 77.0, 88.0]

@@ -23,7 +23,6 @@ from .geometry import PlatformGeometry
 from .kinematics import fast_kinematics
 from .sampled import SAMPLE_PERIOD
 
-
 _ZEROS6 = np.zeros(6)
 
 

@@ -17,25 +17,41 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import Cylinder
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-from pydrake.geometry import Cylinder
-from pydrake.multibody.tree import (ForceElementIndex, JacobianWrtVariable,
-                                    LinearBushingRollPitchYaw, MultibodyForces, SpatialInertia)
+from pydrake.multibody.tree import (
+    ForceElementIndex,
+    JacobianWrtVariable,
+    LinearBushingRollPitchYaw,
+    MultibodyForces,
+    SpatialInertia,
+)
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 
 from .end_stops import EndStopConfig, EndStopLaw
-from .force_elements import SumOfLaws, build_leg_force_element, build_zero_force_element
 from .errors import ConfigurationError, require
+from .force_elements import SumOfLaws, build_leg_force_element, build_zero_force_element
 from .friction import FrictionConfig, LuGreFriction
 from .geometry import PlatformGeometry
-from .kinematics import (euler_rate_matrix, euler_rates_from_angular_velocity, inverse_kinematics,
-                         rotation_matrix, rpy_from_rotation)
-from .model import (CLOSURES, MODEL_NAME, REPO_MODEL_PATH, BushingParameters,
-                    leg_home_rotations, model_sdf)
+from .kinematics import (
+    euler_rate_matrix,
+    euler_rates_from_angular_velocity,
+    inverse_kinematics,
+    rotation_matrix,
+    rpy_from_rotation,
+)
+from .model import (
+    CLOSURES,
+    MODEL_NAME,
+    REPO_MODEL_PATH,
+    BushingParameters,
+    leg_home_rotations,
+    model_sdf,
+)
 
 
 @dataclass
@@ -184,7 +200,8 @@ class PlatformTruth(LeafSystem):
         eta = rpy_from_rotation(R)
         anchors = p + self._g.top_points @ R.T
         gap = np.sqrt(((self.rod_tips(x) - anchors) ** 2).sum(axis=1))
-        return np.concatenate([p, eta, x[j + 3:j + 6], euler_rates_from_angular_velocity(eta, x[j:j + 3]),
+        eta_dot = euler_rates_from_angular_velocity(eta, x[j:j + 3])
+        return np.concatenate([p, eta, x[j + 3:j + 6], eta_dot,
                                x[self._iq_leg] + self._g.home_length, x[self._iv_leg], gap])
 
     def task_pose_from_state(self, x) -> np.ndarray:

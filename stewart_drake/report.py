@@ -366,8 +366,8 @@ def reading(data: dict) -> list[str]:
     for e in ("four_axis", "single_axis_roll"):
         if e in data["experiments"]:
             for measure, rank in data["ranking"][e].items():
-                out.append(_ranking_sentence(TITLES[e][0].upper() + TITLES[e][1:], data["experiments"][e],
-                                             measure, rank))
+                title = TITLES[e][0].upper() + TITLES[e][1:]
+                out.append(_ranking_sentence(title, data["experiments"][e], measure, rank))
     out += _paper_size_sentences(data)
     if "single_axis_roll" in data["experiments"]:
         out += _single_axis_sentences(data["experiments"]["single_axis_roll"])

@@ -241,7 +241,8 @@ def draw_figures(outcomes: dict, scenarios: dict, out_dir: Path) -> list[Path]:
     if run := usable(("single_axis_roll", "RNTC")):
         s = scenarios[run.spec.key]
         drawn.append(figures.rate_check(
-            run.logs["time"], body_angular_velocity(run.logs["q_hat"][:, 3:], run.logs["qdot_hat"][:, 3:]),
+            run.logs["time"],
+            body_angular_velocity(run.logs["q_hat"][:, 3:], run.logs["qdot_hat"][:, 3:]),
             run.logs["gyro"], "Fig. 6: estimated roll rate vs rate gyro (roll 5 deg / 0.5 Hz)",
             out_dir / "fig06_angular_rate_check.png", 0, s.logging.metrics_start))
     pair = [usable(("single_axis_roll", c)) for c in ("PID", "PIDFFC")]

@@ -16,8 +16,13 @@ Typical use::
 """
 
 import numpy as np
-from pydrake.geometry import (Meshcat, MeshcatParams, MeshcatVisualizer,
-                              MeshcatVisualizerParams, Role)
+from pydrake.geometry import (
+    Meshcat,
+    MeshcatParams,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Role,
+)
 from pydrake.systems.framework import DiagramBuilder
 
 from .plant import add_stewart_platform

@@ -6,6 +6,7 @@ import pytest
 
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.kinematics import inverse_kinematics
+
 # The leg-PD rig lives in the package (benchmarks use it too); re-exported for the tests.
 from stewart_drake.leg_pd import four_axis_reference  # noqa: F401
 from stewart_drake.leg_pd import simulate_leg_pd as run_leg_pd  # noqa: F401

@@ -9,9 +9,15 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from stewart_drake.commands import (CommandConfig, Sinusoid, TaskSpaceCommand,
-                                    check_command_in_workspace, four_axis_command,
-                                    roll_command, trajectory)
+from stewart_drake.commands import (
+    CommandConfig,
+    Sinusoid,
+    TaskSpaceCommand,
+    check_command_in_workspace,
+    four_axis_command,
+    roll_command,
+    trajectory,
+)
 from stewart_drake.errors import ConfigurationError
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.kinematics import inverse_kinematics

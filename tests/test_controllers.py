@@ -5,12 +5,18 @@ import math
 import numpy as np
 import pytest
 
+from stewart_drake.controllers import make_controller
 from stewart_drake.errors import ConfigurationError
 from stewart_drake.friction import FrictionConfig
-from stewart_drake.gains import (PAPER_KP, PAPER_KV, ControllerConfig,
-                                 FrictionFeedForwardConfig, JointPidGains, RobustTermConfig,
-                                 TaskSpaceGains)
-from stewart_drake.controllers import make_controller
+from stewart_drake.gains import (
+    PAPER_KP,
+    PAPER_KV,
+    ControllerConfig,
+    FrictionFeedForwardConfig,
+    JointPidGains,
+    RobustTermConfig,
+    TaskSpaceGains,
+)
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.kinematics import inverse_kinematics, jacobian
 from stewart_drake.nominal_model import NominalPlateModel

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import add_six_rods
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from stewart_drake.end_stops import CylinderEndStops, EndStopConfig, end_stop_force
-from conftest import add_six_rods
 from stewart_drake.errors import ConfigurationError
 from stewart_drake.geometry import PlatformGeometry
 

@@ -9,16 +9,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import add_six_rods
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from conftest import add_six_rods
 from stewart_drake.errors import ConfigurationError
-from stewart_drake.friction import (CylinderFriction, FrictionConfig, dry_friction_force,
-                                    friction_force)
+from stewart_drake.friction import (
+    CylinderFriction,
+    FrictionConfig,
+    dry_friction_force,
+    friction_force,
+)
 
 ROD_MASS = 5.0  # kg, rod plus the reflected rotor inertia of a ball-screw cylinder
 

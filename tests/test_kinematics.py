@@ -5,12 +5,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import random_workspace_poses
 from pydrake.math import RollPitchYaw
 
-from conftest import random_workspace_poses
-from stewart_drake.kinematics import (FKStatus, euler_rate_matrix, forward_kinematics,
-                                      forward_kinematics_batch, inverse_kinematics, jacobian,
-                                      rotation_matrix)
+from stewart_drake.kinematics import (
+    FKStatus,
+    euler_rate_matrix,
+    forward_kinematics,
+    forward_kinematics_batch,
+    inverse_kinematics,
+    jacobian,
+    rotation_matrix,
+)
 
 FAILED = {FKStatus.MAX_ITERATIONS, FKStatus.SINGULAR, FKStatus.MIRROR, FKStatus.INVALID_INPUT}
 

@@ -8,8 +8,12 @@ import pytest
 from pydrake.geometry import Role
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-from pydrake.multibody.tree import (ForceElementIndex, LinearBushingRollPitchYaw,
-                                    PrismaticJoint, UniversalJoint)
+from pydrake.multibody.tree import (
+    ForceElementIndex,
+    LinearBushingRollPitchYaw,
+    PrismaticJoint,
+    UniversalJoint,
+)
 from pydrake.systems.framework import DiagramBuilder
 
 from stewart_drake.errors import ConfigurationError

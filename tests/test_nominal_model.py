@@ -8,8 +8,7 @@ betad, alphad]``: our ``qdot`` with the three angle rates reversed.
 import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import (PrismaticJoint, RevoluteJoint, RotationalInertia,
-                                    SpatialInertia)
+from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint, RotationalInertia, SpatialInertia
 
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.kinematics import euler_rate_matrix, rotation_matrix

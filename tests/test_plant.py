@@ -7,16 +7,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import four_axis_reference, random_workspace_poses, run_leg_pd
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 
-from conftest import four_axis_reference, random_workspace_poses, run_leg_pd
 from stewart_drake.end_stops import EndStopConfig
 from stewart_drake.errors import ConfigurationError
 from stewart_drake.friction import FrictionConfig
 from stewart_drake.geometry import CylinderParameters, PlatformGeometry
-from stewart_drake.kinematics import (euler_rate_matrix, inverse_kinematics, jacobian,
-                                      leg_vectors)
+from stewart_drake.kinematics import euler_rate_matrix, inverse_kinematics, jacobian, leg_vectors
 from stewart_drake.nominal_model import GRAVITY, NominalPlateModel
 from stewart_drake.plant import PlantConfig, add_stewart_platform, build_platform_diagram
 

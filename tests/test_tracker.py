@@ -9,9 +9,16 @@ import pytest
 import scipy.linalg
 
 from stewart_drake.errors import ConfigurationError
-from stewart_drake.tracker import (AlphaBetaGammaGains, AlphaBetaGammaTracker, TrackerConfig,
-                                   frequency_response, is_stable, jerk_lag, noise_covariance,
-                                   noise_variance_ratio)
+from stewart_drake.tracker import (
+    AlphaBetaGammaGains,
+    AlphaBetaGammaTracker,
+    TrackerConfig,
+    frequency_response,
+    is_stable,
+    jerk_lag,
+    noise_covariance,
+    noise_variance_ratio,
+)
 
 T = 0.003
 GAIN_SETS = [AlphaBetaGammaGains.critically_damped(th) for th in (0.2, 0.5, 0.8)] + [

@@ -14,8 +14,13 @@ import numpy as np
 
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.kinematics import jacobian
-from stewart_drake.tracker import (AlphaBetaGammaGains, frequency_response,
-                                   noise_variance_ratio, sinusoid_error, transition_matrix)
+from stewart_drake.tracker import (
+    AlphaBetaGammaGains,
+    frequency_response,
+    noise_variance_ratio,
+    sinusoid_error,
+    transition_matrix,
+)
 
 T = 0.003
 THETAS = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]

@@ -22,8 +22,13 @@ import math
 import numpy as np
 
 from stewart_drake.commands import four_axis_command
-from stewart_drake.gains import (ControllerConfig, JointPidGains,
-                                 TaskSpaceGains, leg_mass_matrix, sampled_spectral_radius)
+from stewart_drake.gains import (
+    ControllerConfig,
+    JointPidGains,
+    TaskSpaceGains,
+    leg_mass_matrix,
+    sampled_spectral_radius,
+)
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.kinematics import jacobian
 from stewart_drake.nominal_model import NominalPlateModel
