@@ -6,6 +6,7 @@
 plant at the command's initial pose in static balance and every stage at rest there.
 """
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -14,9 +15,11 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from .commands import TaskSpaceCommand, trajectory
 from .controllers import make_controller
+from .errors import require
 from .estimator import PoseEstimator
 from .kinematics import inverse_kinematics
 from .plant import StewartPlatform, add_stewart_platform
+from .sampled import SAMPLE_PERIOD
 from .scenarios import Scenario
 from .sensors import LengthSensor, RateGyro
 from .visualization import add_visualizer
@@ -59,6 +62,7 @@ class ClosedLoop:
     log_sizes: dict = field(default_factory=dict)  # logged signal -> its size
     visualizer: object = None  # MeshcatVisualizer, when built with a Meshcat
     meshcat: object = None
+    sample_offset: float = 0.0  # s, PlantConfig.sample_offset
 
     @property
     def truth(self):
@@ -95,11 +99,14 @@ class ClosedLoop:
         rows = max(len(data) - 1, 1)
         out = {"time": log.sample_times()[:rows].copy()}
         start = 0
+        # With a discrete plant the stages sample ahead of the grid (sample_offset) and the
+        # logger at t_k already sees what they committed for t_k: no shift.
+        shift = self.sample_offset == 0.0
         for name, (part, port) in LOGGED.items():
             size = self.log_sizes[name]
             signal = data[:, start:start + size]
             start += size
-            out[name] = (signal[1:rows + 1] if part != "truth" and len(data) > 1
+            out[name] = (signal[1:rows + 1] if shift and part != "truth" and len(data) > 1
                          else signal[:rows]).copy()
         return out
 
@@ -119,13 +126,20 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     platform = add_stewart_platform(builder, g, scenario.plant)
     traj = trajectory(scenario.command, g)
     q0 = traj.evaluate(0.0)[0]
-    command = builder.AddNamedSystem("command", TaskSpaceCommand(traj))
+    offset = scenario.plant.sample_offset
+    command = builder.AddNamedSystem("command", TaskSpaceCommand(
+        traj, offset=offset, lead=(SAMPLE_PERIOD - offset) % SAMPLE_PERIOD))
     sensor = builder.AddNamedSystem("length_sensor", LengthSensor(
-        scenario.length_sensor, inverse_kinematics(g, q0)))
-    gyro = builder.AddNamedSystem("rate_gyro", RateGyro(scenario.rate_gyro))
+        scenario.length_sensor, inverse_kinematics(g, q0), offset=offset))
+    gyro = builder.AddNamedSystem("rate_gyro", RateGyro(scenario.rate_gyro, offset=offset))
     estimator = builder.AddNamedSystem("estimator", PoseEstimator(
-        g, scenario.estimator, initial_pose=q0))
-    controller = builder.AddSystem(make_controller(scenario.controller, g)
+        g, scenario.estimator, initial_pose=q0, offset=offset))
+    if controller is not None:
+        require(math.isclose(getattr(controller, "offset", 0.0), offset, abs_tol=1e-12),
+                "controller offset", getattr(controller, "offset", 0.0),
+                f"{offset:g} s for plant.closure = {scenario.plant.closure!r} (construct it "
+                "with offset=scenario.plant.sample_offset)")
+    controller = builder.AddSystem(make_controller(scenario.controller, g, offset=offset)
                                    if controller is None else controller)
     truth = platform.truth
     builder.Connect(truth.GetOutputPort("leg_lengths"), sensor.GetInputPort("true_lengths"))
@@ -157,4 +171,4 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     diagram.set_name(f"stewart_closed_loop_{controller.get_name()}")
     return ClosedLoop(scenario, diagram, platform, command, sensor, gyro, estimator,
                       controller, traj, loggers=loggers, log_sizes=log_sizes,
-                      visualizer=visualizer, meshcat=meshcat)
+                      visualizer=visualizer, meshcat=meshcat, sample_offset=offset)

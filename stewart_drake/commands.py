@@ -281,7 +281,8 @@ def check_command_in_workspace(geometry: PlatformGeometry, trajectory: Trajector
 class TaskSpaceCommand(LeafSystem):
     """Sampled reference source: output ``reference`` (18) = ``[q_d, qdot_d, qddot_d](t_k)``.
 
-    A periodic discrete update at ``t_k = offset + k period`` stores ``evaluate(t_k)``;
+    A periodic discrete update at ``t_k = offset + k period`` stores ``evaluate(t_k + lead)``
+    (``lead``: see closed_loop.sample_offset);
     the output is that state (a zero-order hold, prerequisite: the discrete state only, so
     the SampledSystem stages downstream recompute once per period). Initial state:
     ``evaluate(0)``. Drake handles the publish events of a time before its discrete
@@ -290,12 +291,15 @@ class TaskSpaceCommand(LeafSystem):
     """
 
     def __init__(self, trajectory: Trajectory, period: float = SAMPLE_PERIOD,
-                 offset: float = 0.0):
+                 offset: float = 0.0, lead: float = 0.0):
         super().__init__()
         require(_finite(period) and period > 0, "command.period", period, "> 0 s")
         require(_finite(offset) and offset >= 0, "command.offset", offset, ">= 0 s")
+        require(_finite(lead) and 0 <= lead < period, "command.lead", lead,
+                f"[0, {period}) s")
         self.trajectory = trajectory
         self.period = float(period)
+        self.lead = float(lead)
         self._state = self.DeclareDiscreteState(BasicVector(self._reference(0.0)))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, float(offset), self._sample)
         self.DeclareStateOutputPort("reference", self._state)
@@ -305,4 +309,4 @@ class TaskSpaceCommand(LeafSystem):
 
     def _sample(self, context, discrete_state) -> None:
         discrete_state.get_mutable_vector(self._state).SetFromVector(
-            self._reference(context.get_time()))
+            self._reference(context.get_time() + self.lead))

@@ -31,6 +31,7 @@ import math
 
 import numpy as np
 
+from . import kernels
 from .gains import (
     ControllerConfig,
     FrictionFeedForwardConfig,
@@ -68,11 +69,13 @@ class ForceController(SampledSystem):
     """
 
     def __init__(self, geometry: PlatformGeometry, feed_forward: FrictionFeedForwardConfig
-                 | None, period: float = SAMPLE_PERIOD):
-        super().__init__(period)
+                 | None, period: float = SAMPLE_PERIOD, offset: float = 0.0):
+        super().__init__(period, offset)
         self.geometry = geometry
         self._kinematics = fast_kinematics(geometry)
         self.force_limit = float(geometry.cylinder.effort_limit)
+        self._a = np.ascontiguousarray(geometry.base_points, dtype=float)
+        self._b = np.ascontiguousarray(geometry.top_points, dtype=float)
         if feed_forward is not None:
             feed_forward.validate()  # again: a YAML loader sets fields after __post_init__
         self._ff = feed_forward if (feed_forward is not None and feed_forward.enabled) else None
@@ -80,6 +83,9 @@ class ForceController(SampledSystem):
             self._ff_coulomb = self._ff.friction.coulomb_array.copy()
             self._ff_viscous = self._ff.friction.viscous_array.copy()
             self._ff_inv_v = 1.0 / float(self._ff.sign_velocity)
+        else:
+            self._ff_coulomb = self._ff_viscous = np.zeros(6)
+            self._ff_inv_v = 1.0
 
     # -- declaration ------------------------------------------------------------------
     def _finish_declaration(self, extra_state_size: int) -> None:
@@ -116,6 +122,11 @@ class ForceController(SampledSystem):
 
     # -- SampledSystem ----------------------------------------------------------------
     def _step(self, context, x: np.ndarray):
+        return self.reference_step(context, x)
+
+    def reference_step(self, context, x: np.ndarray):
+        """The step in numpy from :meth:`_law` and :meth:`_advance` (the paper's four
+        controllers replace it by one compiled call, tested against this)."""
         last_force, extra = x[:6], x[6:]
         reference = self._reference.Eval(context)
         force, sliding, w2_norm, v2, memo = self._law(context, reference, extra)
@@ -155,8 +166,9 @@ class TaskSpaceController(ForceController):
 
     def __init__(self, geometry: PlatformGeometry, gains: TaskSpaceGains,
                  robust: RobustTermConfig | None, feed_forward: FrictionFeedForwardConfig
-                 | None, period: float = SAMPLE_PERIOD, model: NominalPlateModel | None = None):
-        super().__init__(geometry, feed_forward, period)
+                 | None, period: float = SAMPLE_PERIOD, model: NominalPlateModel | None = None,
+                 offset: float = 0.0):
+        super().__init__(geometry, feed_forward, period, offset)
         gains.validate()
         self.gains, self.robust = gains, robust
         self._Kp, self._Kv, self._S = gains.Kp_array, gains.Kv_array, gains.S_array
@@ -173,6 +185,28 @@ class TaskSpaceController(ForceController):
         self._q_hat = self.DeclareVectorInputPort("q_hat", 6)
         self._qdot_hat = self.DeclareVectorInputPort("qdot_hat", 6)
         self._finish_declaration(6 if self._integrates else 0)
+        # kernels.task_space_step's constant arguments; a nominal model other than the
+        # plate's (a subclass of NominalPlateModel with its own terms) keeps the numpy step.
+        self._compiled = (type(self.model) is NominalPlateModel
+                          and type(self)._law is TaskSpaceController._law
+                          and type(self)._advance is TaskSpaceController._advance)
+        self._kernel_args = (
+            np.ascontiguousarray(self._Kp), np.ascontiguousarray(self._Kv), self._S.copy(),
+            self._Ki.copy(), self._integrates, self._r0, self._r1,
+            getattr(self, "_v2_scale", 0.0), getattr(self, "_eps2", 1.0),
+            float(self.model.mass), np.ascontiguousarray(self.model.inertia),
+            self._ff is not None, self._ff_coulomb, self._ff_viscous, self._ff_inv_v,
+            self._a, self._b, self.force_limit, self.period)
+
+    def _step(self, context, x):
+        if not self._compiled:
+            return self.reference_step(context, x)
+        x_next, y = np.empty(x.size), np.empty(25)
+        kernels.task_space_step(x, np.asarray(self._q_hat.Eval(context), dtype=float),
+                                np.asarray(self._qdot_hat.Eval(context), dtype=float),
+                                np.asarray(self._reference.Eval(context), dtype=float),
+                                *self._kernel_args, x_next, y)
+        return x_next, y
 
     @property
     def is_robust(self) -> bool:
@@ -232,8 +266,8 @@ class JointSpacePidController(ForceController):
 
     def __init__(self, geometry: PlatformGeometry, gains: JointPidGains,
                  feed_forward: FrictionFeedForwardConfig | None,
-                 period: float = SAMPLE_PERIOD):
-        super().__init__(geometry, feed_forward, period)
+                 period: float = SAMPLE_PERIOD, offset: float = 0.0):
+        super().__init__(geometry, feed_forward, period, offset)
         gains.validate()
         self.gains = gains
         amp = float(geometry.cylinder.amplifier_gain)
@@ -242,6 +276,21 @@ class JointSpacePidController(ForceController):
         self._lengths = self.DeclareVectorInputPort("lengths_hat", 6)
         self._rates = self.DeclareVectorInputPort("length_rates_hat", 6)
         self._finish_declaration(6)
+        self._compiled = (type(self)._law is JointSpacePidController._law
+                          and type(self)._advance is JointSpacePidController._advance)
+        self._kernel_args = (self._kp, self._ki, self._kd, self._zero_slope,
+                             self._ff is not None, self._ff_coulomb, self._ff_viscous,
+                             self._ff_inv_v, self._a, self._b, self.force_limit, self.period)
+
+    def _step(self, context, x):
+        if not self._compiled:
+            return self.reference_step(context, x)
+        x_next, y = np.empty(12), np.empty(25)
+        kernels.joint_pid_step(x, np.asarray(self._lengths.Eval(context), dtype=float),
+                               np.asarray(self._rates.Eval(context), dtype=float),
+                               np.asarray(self._reference.Eval(context), dtype=float),
+                               *self._kernel_args, x_next, y)
+        return x_next, y
 
     def _law(self, context, reference, extra):
         l_d, ldot_d = self.desired_leg_motion(reference[0:6], reference[6:12])
@@ -260,15 +309,17 @@ class JointSpacePidController(ForceController):
 
 
 def make_controller(config: ControllerConfig, geometry: PlatformGeometry,
-                    period: float = SAMPLE_PERIOD) -> ForceController:
-    """Build the controller ``config.kind`` names (RNTC, NCFFC, PIDFFC or PID)."""
+                    period: float = SAMPLE_PERIOD, offset: float = 0.0) -> ForceController:
+    """Build the controller ``config.kind`` names (RNTC, NCFFC, PIDFFC or PID); its samples
+    at ``offset + k period``."""
     config.validate()
     feed_forward = config.feed_forward if config.uses_feed_forward else None
     if config.kind in ("RNTC", "NCFFC"):
         robust = config.robust if config.kind == "RNTC" else None
         system = TaskSpaceController(geometry, config.task_space, robust, feed_forward,
-                                     period)
+                                     period, offset=offset)
     else:
-        system = JointSpacePidController(geometry, config.pid, feed_forward, period)
+        system = JointSpacePidController(geometry, config.pid, feed_forward, period,
+                                         offset=offset)
     system.set_name(config.kind)
     return system

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels
 from .errors import require
 from .geometry import PlatformGeometry
 from .kinematics import FKResult, forward_kinematics, inverse_kinematics
@@ -74,15 +75,23 @@ class PoseEstimator(SampledSystem):
     """
 
     def __init__(self, geometry: PlatformGeometry, config: EstimatorConfig | None = None,
-                 initial_pose=None):
+                 initial_pose=None, offset: float = 0.0):
         config = EstimatorConfig() if config is None else config
         config.validate()  # again: a YAML loader sets fields after __post_init__
-        super().__init__(period=config.period)
+        super().__init__(period=config.period, offset=offset)
         self.geometry = geometry
         self.config = config
         self.length_tracker = AlphaBetaGammaTracker(config.length_tracker.gains(), self.period)
         self.pose_tracker = AlphaBetaGammaTracker(config.pose_tracker.gains(), self.period)
         self._lengths_port = self.DeclareVectorInputPort("measured_lengths", 6)
+        # The compiled step's constant arguments (kernels.estimator_step).
+        self._kernel_args = (
+            self.length_tracker._F.copy(), self.length_tracker._K[:, 0].copy(),
+            self.pose_tracker._F.copy(), self.pose_tracker._K[:, 0].copy(),
+            np.ascontiguousarray(geometry.base_points, dtype=float),
+            np.ascontiguousarray(geometry.top_points, dtype=float),
+            np.array(geometry.home_pose, dtype=float), float(config.fk_tolerance),
+            int(config.fk_max_iterations))
         self._declare_sampled_state(self.rest_state(
             geometry.home_pose if initial_pose is None else initial_pose))
         for name, size in OUTPUTS:
@@ -116,7 +125,17 @@ class PoseEstimator(SampledSystem):
         return result, iterations
 
     def _step(self, context, x):
-        z = self._lengths_port.Eval(context)
+        """One sample in a single compiled call (kernels.estimator_step, the same steps as
+        :meth:`reference_step`)."""
+        x_next, y = np.empty(42), np.empty(33)
+        kernels.estimator_step(x, np.asarray(self._lengths_port.Eval(context), dtype=float),
+                               *self._kernel_args, x_next, y)
+        return x_next, y
+
+    def reference_step(self, x, z):
+        """The step in numpy, from the tracker and kinematics modules: what the compiled
+        step is tested against. Returns (x_next, y)."""
+        z = np.asarray(z, dtype=float)
         lengths = self.length_tracker.step(x[0:18].reshape(3, 6), z)
         pose = self.pose_tracker.predict(x[18:36].reshape(3, 6))
         last_good = x[36:42]

@@ -35,6 +35,11 @@ class LegForceLaw:
     def rates(self, i, z, l, v, m):
         return []
 
+    def next_states(self, i, z, l, v, m, h):
+        """The states after one step ``h`` of a discrete plant, velocity held (default:
+        explicit Euler on :meth:`rates`)."""
+        return [zk + h * r for zk, r in zip(z, self.rates(i, z, l, v, m))]
+
     def force(self, i, z, l, v, m):
         raise NotImplementedError
 
@@ -56,17 +61,22 @@ class SumOfLaws(LegForceLaw):
     def rates(self, i, z, l, v, m):
         return [r for law, zi in self._split(z) for r in law.rates(i, zi, l, v, m)]
 
+    def next_states(self, i, z, l, v, m, h):
+        return [r for law, zi in self._split(z) for r in law.next_states(i, zi, l, v, m, h)]
+
     def force(self, i, z, l, v, m):
         return sum(law.force(i, zi, l, v, m) for law, zi in self._split(z))
 
 
 def build_leg_force_element(name: str, law: LegForceLaw, leg_position_indices,
                             leg_velocity_indices, num_positions: int, num_velocities: int,
-                            length_offset: float = 0.0):
+                            length_offset: float = 0.0, time_period: float = 0.0):
     """Diagram ``name``: plant_state -> [l, ldot] -> law -> generalized_force (nv).
 
     ``l = q + length_offset`` for each leg's prismatic coordinate q; a law that does not
-    use ``l`` may pass ``leg_position_indices=None``.
+    use ``l`` may pass ``leg_position_indices=None``. ``time_period`` > 0 makes the law's
+    states discrete, updated by ``law.next_states`` every ``time_period`` (a discrete
+    plant's step, at the same instants, so the law steps exactly with the plant).
     """
     v_index = np.asarray(leg_velocity_indices, dtype=int)
     n_legs = len(v_index)
@@ -89,14 +99,20 @@ def build_leg_force_element(name: str, law: LegForceLaw, leg_position_indices,
     rates, forces = [], []
     for i in range(n_legs):
         zi = z[ns * i:ns * (i + 1)]
-        rates += [r + sym.Expression(0.0) for r in law.rates(i, zi, lengths[i], speeds[i],
-                                                              SYMBOLIC)]
+        if time_period > 0.0:
+            rates += [r + sym.Expression(0.0) for r in law.next_states(
+                i, zi, lengths[i], speeds[i], SYMBOLIC, time_period)]
+        else:
+            rates += [r + sym.Expression(0.0) for r in law.rates(i, zi, lengths[i],
+                                                                  speeds[i], SYMBOLIC)]
         forces.append(law.force(i, zi, lengths[i], speeds[i], SYMBOLIC) + sym.Expression(0.0))
     if not ns:  # in a continuous diagram a stateless SymbolicVectorSystem asserts in
         # DoCalcTimeDerivatives (Drake 1.51); one constant state costs nothing
         z, rates = sym.MakeVectorContinuousVariable(1, "unused"), [sym.Expression(0.0)]
+        if time_period > 0.0:
+            rates = [sym.Expression(z[0])]
     core = builder.AddNamedSystem("law", SymbolicVectorSystem(
-        state=z, input=u, dynamics=rates, output=forces))
+        state=z, input=u, dynamics=rates, output=forces, time_period=float(time_period)))
     builder.ExportInput(select.get_input_port(), "plant_state")
     builder.Connect(select.get_output_port(), core.get_input_port())
     builder.Connect(core.get_output_port(), place.get_input_port())

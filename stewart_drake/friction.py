@@ -107,6 +107,16 @@ class LuGreFriction(LegForceLaw):
         steady = m.where(v >= 0.0, g, -g) / c.bristle_stiffness
         return [rate * (steady - z[0])]
 
+    def next_states(self, i, z, l, v, m, h):
+        """Exact for a velocity held over the step: ``z_ss + (z - z_ss) exp(-lambda h)``."""
+        if self.fc[i] == 0.0:
+            return [z[0]]
+        c = self.config
+        g = self.stribeck(i, v, m)
+        rate = m.minimum(c.bristle_stiffness * abs(v) / g, c.max_relaxation_rate)
+        steady = m.where(v >= 0.0, g, -g) / c.bristle_stiffness
+        return [steady + (z[0] - steady) * m.exp(-rate * h)]
+
     def force(self, i, z, l, v, m):
         if self.fc[i] == 0.0:
             return 0.0 * v

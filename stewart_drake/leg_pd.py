@@ -37,7 +37,8 @@ class SampledLegPD(LeafSystem):
     """
 
     def __init__(self, geometry: PlatformGeometry, pose_reference, kp: float = 2.0e5,
-                 kd: float = 2.0e3, feedforward=None, period: float = SAMPLE_PERIOD):
+                 kd: float = 2.0e3, feedforward=None, period: float = SAMPLE_PERIOD,
+                 offset: float = 0.0):
         super().__init__()
         self._g, self._reference = geometry, pose_reference
         self._kinematics = fast_kinematics(geometry)
@@ -51,11 +52,14 @@ class SampledLegPD(LeafSystem):
         self.DeclareVectorInputPort("leg_lengths", 6)
         self.DeclareVectorInputPort("leg_velocities", 6)
         state = self.DeclareDiscreteState(BasicVector(self._f0.copy()))
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        # Sampling at ``offset`` (PlantConfig.sample_offset) reads the state of the next
+        # grid time t_k, whose reference it uses.
+        self._lead = (period - offset) % period
+        self.DeclarePeriodicDiscreteUpdateEvent(period, float(offset), self._update)
         self.DeclareStateOutputPort("force", state)
 
     def _update(self, context, discrete_state):
-        q_d, qdot_d = self._reference(context.get_time())
+        q_d, qdot_d = self._reference(context.get_time() + self._lead)
         l_d, J_d = self._kinematics.residual_and_jacobian(q_d, _ZEROS6)
         ldot_d = J_d @ qdot_d
         e = l_d - self.get_input_port(0).Eval(context)
@@ -105,7 +109,8 @@ def simulate_leg_pd(geometry: PlatformGeometry, config, reference, duration: flo
     if feedforward is None:
         feedforward = static_balance_forces(geometry, config, q0)
     pd = builder.AddNamedSystem("leg_pd", SampledLegPD(geometry, reference, kp=kp, kd=kd,
-                                                       feedforward=feedforward))
+                                                       feedforward=feedforward,
+                                                       offset=config.sample_offset))
     truth = platform.truth
     builder.Connect(truth.GetOutputPort("leg_lengths"), pd.GetInputPort("leg_lengths"))
     builder.Connect(truth.GetOutputPort("leg_velocities"), pd.GetInputPort("leg_velocities"))

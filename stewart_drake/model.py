@@ -25,6 +25,7 @@ import numpy as np
 from .errors import require
 from .geometry import PlatformGeometry
 from .kinematics import rpy_from_rotation
+from .leg_stiffness import DEFAULT_CLOSURE
 
 #: models/stewart_platform.sdf (stewart_drake/data/models links to the top-level folder, so
 #: installed packages carry it too).
@@ -38,24 +39,28 @@ class BushingParameters:
     """Force stiffness (N/m) and damping (N s/m) of the loop-closing bushings.
 
     Torque terms are zero: each bushing is a ball joint. Its frames are aligned with the leg
-    (z along the rod), so ``stiffness`` acts along the leg, which carries the cylinder's
-    load (the loop error goes as force / k: 1e7 N/m keeps it near 0.01 mm for 100 N), and
-    ``lateral_stiffness`` across it, where only the legs' own weight and inertia load the
-    joint (about 10 N). The softer lateral spring moves the legs' sideways mode from about
-    4300 to 2400 rad/s, inside the stability limit of the 0.5 ms fixed-step integrator.
+    (z along the rod), so ``stiffness`` and ``damping`` act along the leg: the whole leg's
+    axial compliance (ball screw, nut, bearings, rod, joints), derived in
+    :mod:`.leg_stiffness` (docs/leg_stiffness.md), which carries the cylinder's load.
+    ``lateral_stiffness`` and ``lateral_damping`` act across it, where only the legs' own
+    weight and inertia load the joint (about 10 N); that spring is softer than the real
+    joint so that the legs' sideways mode stays below the rod's axial mode.
     """
 
-    stiffness: float = 1e7
-    lateral_stiffness: float = 3e6
-    damping: float = 500.0
+    stiffness: float = DEFAULT_CLOSURE.stiffness
+    lateral_stiffness: float = DEFAULT_CLOSURE.lateral_stiffness
+    damping: float = DEFAULT_CLOSURE.damping
+    lateral_damping: float = DEFAULT_CLOSURE.lateral_damping
 
     def __post_init__(self):
         for name, value in (("bushing_stiffness", self.stiffness),
                             ("bushing_lateral_stiffness", self.lateral_stiffness)):
             require(math.isfinite(value) and 1e3 <= value <= 1e10, f"plant.{name}", value,
                     "[1e3, 1e10] N/m")
-        require(math.isfinite(self.damping) and 0 <= self.damping <= 1e6,
-                "plant.bushing_damping", self.damping, "[0, 1e6] N s/m")
+        for name, value in (("bushing_damping", self.damping),
+                            ("bushing_lateral_damping", self.lateral_damping)):
+            require(math.isfinite(value) and 0 <= value <= 1e6, f"plant.{name}", value,
+                    "[0, 1e6] N s/m")
 
 
 def leg_home_rotations(geometry: PlatformGeometry) -> np.ndarray:
@@ -187,7 +192,8 @@ def model_sdf(geometry: PlatformGeometry | None = None, closure: str = "bushing"
                 f"{bushing.lateral_stiffness:.12g} {bushing.lateral_stiffness:.12g} "
                 f"{bushing.stiffness:.12g}</drake:bushing_force_stiffness>",
                 "<drake:bushing_force_damping>"
-                f"{bushing.damping:.12g} {bushing.damping:.12g} {bushing.damping:.12g}"
+                f"{bushing.lateral_damping:.12g} {bushing.lateral_damping:.12g} "
+                f"{bushing.damping:.12g}"
                 "</drake:bushing_force_damping>",
                 "</drake:linear_bushing_rpy>",
             ]

@@ -32,6 +32,7 @@ from pydrake.multibody.tree import (
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 
+from . import kernels
 from .end_stops import EndStopConfig, EndStopLaw
 from .errors import ConfigurationError, require
 from .force_elements import SumOfLaws, build_leg_force_element, build_zero_force_element
@@ -44,6 +45,7 @@ from .kinematics import (
     rotation_matrix,
     rpy_from_rotation,
 )
+from .leg_stiffness import DEFAULT_CLOSURE
 from .model import (
     CLOSURES,
     MODEL_NAME,
@@ -52,6 +54,7 @@ from .model import (
     leg_home_rotations,
     model_sdf,
 )
+from .sampled import SAMPLE_PERIOD
 
 
 @dataclass
@@ -59,10 +62,13 @@ class PlantConfig:
     """How the plant is built. SI units."""
 
     closure: str = "bushing"  # "bushing" (continuous) or "ball_constraint" (discrete SAP)
-    bushing_stiffness: float = 1e7  # N/m, along the leg
-    bushing_lateral_stiffness: float = 3e6  # N/m, across the leg (see BushingParameters)
-    bushing_damping: float = 500.0  # N s/m
-    discrete_time_step: float = 1e-3  # s, ball_constraint only
+    # The leg's axial stiffness and damping (docs/leg_stiffness.md, leg_stiffness.py) and
+    # the softer spring across it (see BushingParameters).
+    bushing_stiffness: float = DEFAULT_CLOSURE.stiffness  # N/m, along the leg
+    bushing_lateral_stiffness: float = DEFAULT_CLOSURE.lateral_stiffness  # N/m, across
+    bushing_damping: float = DEFAULT_CLOSURE.damping  # N s/m, along the leg
+    bushing_lateral_damping: float = DEFAULT_CLOSURE.lateral_damping  # N s/m, across
+    discrete_time_step: float = 1e-3  # s, ball_constraint only; divides 3 ms
     model_file: str = ""  # empty: the model generated from the geometry
     # A payload rigidly fixed on the plate, known to the plant only (the controllers'
     # nominal model keeps the bare plate): a solid cylinder of radius 0.12 m whose centre
@@ -80,6 +86,12 @@ class PlantConfig:
                 f"one of {CLOSURES}")
         require(1e-5 <= self.discrete_time_step <= 1e-2, f"{prefix}.discrete_time_step",
                 self.discrete_time_step, "[1e-5, 1e-2] s")
+        if self.closure == "ball_constraint":
+            steps = SAMPLE_PERIOD / self.discrete_time_step
+            require(abs(steps - round(steps)) < 1e-9, f"{prefix}.discrete_time_step",
+                    self.discrete_time_step,
+                    f"{SAMPLE_PERIOD * 1e3:g} ms divided by an integer (e.g. 1e-3, 5e-4), so "
+                    "that the plant steps at every sample of the 3 ms loop")
         self.bushing  # validates the bushing parameters
         require(math.isfinite(self.payload_mass) and 0.0 <= self.payload_mass <= 200.0,
                 f"{prefix}.payload_mass", self.payload_mass, "[0, 200] kg")
@@ -91,40 +103,54 @@ class PlantConfig:
     @property
     def bushing(self) -> BushingParameters:
         return BushingParameters(self.bushing_stiffness, self.bushing_lateral_stiffness,
-                                 self.bushing_damping)
+                                 self.bushing_damping, self.bushing_lateral_damping)
 
     @property
     def time_step(self) -> float:
         return 0.0 if self.closure == "bushing" else self.discrete_time_step
 
+    @property
+    def sample_offset(self) -> float:
+        """When the digital stages sample within each 3 ms period (s): 0 for the continuous
+        (bushing) plant; for the discrete plant (step h) half a step before the grid,
+        ``SAMPLE_PERIOD - h/2``. Drake runs the discrete plant's step at t_k from the
+        inputs held before the updates of t_k, so stages sampling at t_k itself would act
+        one plant step late; sampling at t_k - h/2 reads the plant state of t_k (held
+        since t_k - h) and hands the plant step at t_k the force computed from it, as the
+        continuous plant gets it. The command then evaluates q_d(t_k) (its ``lead``)."""
+        if self.closure == "bushing":
+            return 0.0
+        return SAMPLE_PERIOD - 0.5 * self.discrete_time_step
 
-#: Fixed step of the default integrator: 6 steps per 3 ms sample, 0.5 ms. The stiffest
-#: modes (the legs swinging sideways against the bushings' lateral spring, about 2400 rad/s,
-#: damping ratio 0.2) bound a semi-explicit Euler step near 0.65 ms; 0.6 ms already fails
-#: in the stress runs of tests/test_plant.py (steps into both end stops), 0.5 ms passes.
-DEFAULT_STEP = 0.003 / 6
+
+#: Fixed step of the default integrator: 10 steps per 3 ms sample, 0.3 ms. The stiffest
+#: mode, each rod (and its reflected rotor) against the plate through the leg's axial
+#: stiffness (5e7 N/m, docs/leg_stiffness.md), bounds a semi-explicit Euler step: 0.375 ms
+#: diverges on the four-axis command, 0.333 ms holds (benchmarks/plant_benchmark.py),
+#: 0.3 ms keeps a margin. Semi-explicit Euler adds no numerical damping (it is
+#: symplectic): the plant's own oscillations keep their amplitude.
+DEFAULT_STEP = 0.003 / 10
 
 
 def default_simulator_config(config: PlantConfig = None) -> SimulatorConfig:
     """Integrator settings chosen by measurement (benchmarks/plant_benchmark.py).
 
-    Bushing plant: fixed-step ``semi_explicit_euler`` at 0.5 ms, one derivative
-    evaluation per step. Against ``radau3`` at accuracy 1e-6 the plate pose differs by
-    less than 1e-5 m / 1e-5 rad on the four-axis command with friction off
-    (tests/test_plant.py), 6e-6 m / 2.6e-5 rad with it (the explicit bristle update), and
-    it runs about twice as fast as ``radau3`` at 1e-3, whose finite-difference Jacobians
-    cost 56 derivative evaluations each (benchmarks/plant_benchmark.py). The discrete plant
-    steps itself (SAP); the integrator only carries the friction's bristle states.
+    Bushing plant: fixed-step ``semi_explicit_euler`` at 0.3 ms (DEFAULT_STEP), one
+    derivative evaluation per step; tests/test_plant.py holds its pose to a 10x finer
+    step. Implicit schemes (radau, implicit Euler) would allow longer steps on the stiff
+    closure but damp numerically what the plant itself does not, and their
+    finite-difference Jacobians cost 56 derivative evaluations each. The discrete plant
+    steps itself (SAP) and its friction steps with it (discrete bristle states): nothing
+    is left to integrate.
     """
     config = PlantConfig() if config is None else config
     if config.closure == "bushing":
         return SimulatorConfig(integration_scheme="semi_explicit_euler",
                                max_step_size=DEFAULT_STEP, use_error_control=False,
                                target_realtime_rate=0.0, publish_every_time_step=False)
-    # The discrete plant steps itself; the integrator only carries the friction's bristle
-    # states between its steps, and must resolve their relaxation rate.
-    step = min(config.discrete_time_step, 0.5 / config.friction.max_relaxation_rate)
-    return SimulatorConfig(integration_scheme="runge_kutta2", max_step_size=step,
+    # Everything is discrete: the integrator has no state to carry.
+    return SimulatorConfig(integration_scheme="runge_kutta2",
+                           max_step_size=config.discrete_time_step,
                            use_error_control=False, target_realtime_rate=0.0,
                            publish_every_time_step=False)
 
@@ -178,6 +204,11 @@ class PlatformTruth(LeafSystem):
         self._iq_leg = np.asarray(platform.leg_position_indices)
         self._iv_leg = nq + np.asarray(platform.leg_velocity_indices)
         self._iq_u = np.asarray(platform.universal_position_indices)
+        self._kernel_args = (
+            int(self._iq_plate), int(self._iv_plate), self._iq_leg.astype(np.int64),
+            self._iv_leg.astype(np.int64), self._iq_u.astype(np.int64),
+            np.ascontiguousarray(self._R0), np.ascontiguousarray(self._g.base_points),
+            np.ascontiguousarray(self._g.top_points), float(self._g.home_length))
         self.DeclareVectorInputPort("plant_state", nq + platform.plant.num_velocities())
         self._cache = self.DeclareCacheEntry(
             "truth", ValueProducer(allocate=AbstractValue.Make(np.zeros(30)).Clone,
@@ -193,7 +224,14 @@ class PlatformTruth(LeafSystem):
         value.set_value(self.evaluate(self.get_input_port(0).Eval(context)))
 
     def evaluate(self, x) -> np.ndarray:
-        """The five outputs (30,) for a plant state vector ``x``."""
+        """The five outputs (30,) for a plant state vector ``x`` (one compiled call,
+        kernels.truth; :meth:`reference_evaluate` is the same in numpy)."""
+        out = np.empty(30)
+        kernels.truth(np.asarray(x, dtype=float), *self._kernel_args, out)
+        return out
+
+    def reference_evaluate(self, x) -> np.ndarray:
+        """:meth:`evaluate` in numpy from the kinematics module."""
         i, j = self._iq_plate, self._iv_plate
         R = _quaternion_to_rotation(*x[i:i + 4])
         p = x[i + 4:i + 7]
@@ -388,7 +426,10 @@ def add_stewart_platform(builder: DiagramBuilder, geometry: PlatformGeometry = N
     config.validate()  # again: a YAML loader sets fields after __post_init__
     text, source = _model_text(geometry, config)
     plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=config.time_step, discrete_contact_approximation="sap"),
+        # Live output ports: a sensor sampling between two steps of the discrete plant reads
+        # its current state (with sampled ports it would read the next step's).
+        MultibodyPlantConfig(time_step=config.time_step, discrete_contact_approximation="sap",
+                             use_sampled_output_ports=False),
         builder)
     parser = Parser(plant)
     if config.model_file:
@@ -432,7 +473,8 @@ def cylinder_force_element(platform):
     return build_leg_force_element("cylinder_forces", SumOfLaws(laws),
                                    platform.leg_position_indices,
                                    platform.leg_velocity_indices, nq, nv,
-                                   length_offset=g.home_length)
+                                   length_offset=g.home_length,
+                                   time_period=config.time_step)
 
 
 PAYLOAD_RADIUS = 0.12  # m

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from . import kernels
 from .errors import require
-from .kinematics import body_angular_velocity
 from .sampled import SAMPLE_PERIOD
 
 #: Rows of the seeded noise table; the noise sequence repeats after this many samples.
@@ -99,14 +99,14 @@ class _SampleAndHoldSensor(LeafSystem):
     """
 
     def _declare_sensor(self, output_name: str, size: int, period: float, noise_std: float,
-                        seed: int, initial_value) -> None:
+                        seed: int, initial_value, offset: float = 0.0) -> None:
         rng = np.random.default_rng(seed)
         self._noise = noise_std * rng.standard_normal((NOISE_TABLE_LENGTH, size))
         self._held_index = self.DeclareDiscreteState(
             BasicVector(np.broadcast_to(np.asarray(initial_value, dtype=float), size).copy()))
         self._counter_index = self.DeclareDiscreteState(1)
         self._size = size
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, float(offset), self._sample)
         self.DeclareInitializationDiscreteUpdateEvent(self._hold_initial_reading)
         self.DeclareStateOutputPort(output_name, self._held_index)
 
@@ -149,7 +149,8 @@ class LengthSensor(_SampleAndHoldSensor):
     the initial state (so nothing downstream sees a made-up value at t = 0).
     """
 
-    def __init__(self, config: LengthSensorConfig | None = None, initial_lengths=None):
+    def __init__(self, config: LengthSensorConfig | None = None, initial_lengths=None,
+                 offset: float = 0.0):
         super().__init__()
         self.config = config if config is not None else LengthSensorConfig()
         self.config.validate()  # again: a YAML loader sets fields after __post_init__
@@ -157,7 +158,8 @@ class LengthSensor(_SampleAndHoldSensor):
         self.DeclareVectorInputPort("true_lengths", 6)
         self._declare_sensor("measured_lengths", 6, self.config.period,
                              self.config.noise_std, self.config.seed,
-                             np.zeros(6) if initial_lengths is None else initial_lengths)
+                             np.zeros(6) if initial_lengths is None else initial_lengths,
+                             offset)
 
     def set_initial_lengths(self, context, lengths) -> None:
         """Set the reading held in ``context`` (this system's) until the next sample or
@@ -178,22 +180,24 @@ class RateGyro(_SampleAndHoldSensor):
     ``[-2**(bits-1), 2**(bits-1) - 1]``.
     """
 
-    def __init__(self, config: RateGyroConfig | None = None):
+    def __init__(self, config: RateGyroConfig | None = None, offset: float = 0.0):
         super().__init__()
         self.config = config if config is not None else RateGyroConfig()
         self.config.validate()
         self._lsb = self.config.lsb
         half = 2 ** (self.config.bits - 1)
         self._code_range = (-half, half - 1)
-        self.DeclareVectorInputPort("task_pose", 6)
-        self.DeclareVectorInputPort("task_velocity", 6)
+        self._pose = self.DeclareVectorInputPort("task_pose", 6)
+        self._velocity = self.DeclareVectorInputPort("task_velocity", 6)
         self._declare_sensor("angular_velocity", 3, self.config.period,
-                             self.config.noise_std, self.config.seed, np.zeros(3))
+                             self.config.noise_std, self.config.seed, np.zeros(3), offset)
 
     def _true_value(self, context) -> np.ndarray:
-        eta = self.get_input_port(0).Eval(context)[3:6]
-        eta_dot = self.get_input_port(1).Eval(context)[3:6]
-        return body_angular_velocity(eta, eta_dot)
+        """omega_U = R^T E(eta) eta_dot (kinematics.body_angular_velocity, compiled)."""
+        omega = np.empty(3)
+        kernels.body_rates(np.asarray(self._pose.Eval(context)[3:6], dtype=float),
+                           np.asarray(self._velocity.Eval(context)[3:6], dtype=float), omega)
+        return omega
 
     def _digitise(self, value: np.ndarray) -> np.ndarray:
         codes = np.clip(np.round(value / self._lsb), *self._code_range)
