@@ -11,8 +11,17 @@
    ``EvalUniquePeriodicDiscreteUpdate`` (not timed), so the warm starts and trackers see
    what they saw in the loop. The mean wall time of one update is reported in us.
 3. The same realtime factor for PIDFFC.
+4. (issue 7) In the same run, interleaved with the RNTC runs (``--repeats`` times each,
+   the best kept, the machine being shared): ``baseline_realtime_factor``, the closed loop
+   as it was before issue 7 (1e7 / 3e6 N/m closure, semi-explicit Euler at 0.5 ms, the
+   numpy stages: benchmarks/baseline.py); ``speedup`` = closed loop / baseline;
+   ``plant_only_realtime_factor``, the default plant under constant forces (its static
+   balance) with no Python system; ``digital_share_ratio`` = closed loop / plant only; and
+   the simulator's counts per simulated second (steps, derivative evaluations, discrete
+   updates) of each.
 
-Targets (issue 3): ``estimator_us + controller_us <= 200``; ``closed_loop_realtime_factor >= 4``.
+Targets: issue 3 ``estimator_us + controller_us <= 200``; issue 7 with the stiff closure
+``speedup >= 1.5``, ``digital_share_ratio >= 0.6``, ``estimator_us + controller_us <= 60``.
 """
 
 from __future__ import annotations
@@ -23,12 +32,16 @@ import platform
 import time
 
 import numpy as np
+from baseline import baseline_scenario, baseline_stages
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
+from stewart_drake.closed_loop import build_closed_loop
 from stewart_drake.commands import four_axis_command
 from stewart_drake.controllers import make_controller
 from stewart_drake.estimator import PoseEstimator
 from stewart_drake.gains import CONTROLLER_KINDS, ControllerConfig
-from stewart_drake.runner import run_scenario
+from stewart_drake.plant import build_platform_diagram, default_simulator_config
+from stewart_drake.runner import PROGRESS_INTERVAL, _divergence_monitor, run_scenario
 from stewart_drake.scenarios import Scenario
 
 #: Recorded signal feeding each input port of the stages.
@@ -37,11 +50,85 @@ INPUT_SIGNALS = {"measured_lengths": "measured_lengths", "q_hat": "q_hat",
                  "length_rates_hat": "length_rates_hat", "reference": "reference"}
 
 
+def four_axis_scenario(kind: str, duration: float) -> Scenario:
+    return Scenario(name=f"benchmark_{kind}", duration=duration,
+                    command=four_axis_command(fade_in=1.0),
+                    controller=ControllerConfig(kind=kind))
+
+
+def counts(simulator, duration: float) -> dict:
+    """The simulator's work per simulated second."""
+    return {"steps_per_s": simulator.get_num_steps_taken() / duration,
+            "derivative_evaluations_per_s":
+                simulator.get_integrator().get_num_derivative_evaluations() / duration,
+            "discrete_updates_per_s": simulator.get_num_discrete_updates() / duration}
+
+
+def timed_closed_loop(scenario: Scenario) -> dict:
+    """``run_scenario``'s simulation (same diagram, monitor, 0.1 s chunks), timed, with
+    the simulator's counts."""
+    loop = build_closed_loop(scenario)
+    simulator = Simulator(loop.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    loop.initialize(context)
+    tripped = []
+    simulator.set_monitor(_divergence_monitor(loop, tripped))
+    start = time.perf_counter()
+    simulator.Initialize()
+    t = 0.0
+    while t < scenario.duration:
+        t = min(scenario.duration, t + PROGRESS_INTERVAL)
+        simulator.AdvanceTo(t)
+    wall = time.perf_counter() - start
+    return {"realtime_factor": scenario.duration / wall, "wall_s": wall,
+            **counts(simulator, scenario.duration)}
+
+
+def plant_only(duration: float) -> dict:
+    """The default plant under its static-balance forces, no Python system in the loop."""
+    scenario = Scenario()
+    diagram, platform = build_platform_diagram(scenario.geometry, scenario.plant)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(default_simulator_config(scenario.plant), simulator)
+    context = simulator.get_mutable_context()
+    plant_context = platform.plant.GetMyMutableContextFromRoot(context)
+    forces = platform.static_balance(plant_context, scenario.geometry.home_pose)
+    diagram.GetInputPort("cylinder_forces").FixValue(context, forces)
+    start = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
+    return {"realtime_factor": duration / wall, "wall_s": wall, **counts(simulator, duration)}
+
+
+def speed_comparison(duration: float, repeats: int) -> dict:
+    """Baseline, current closed loop and plant only, interleaved; best of ``repeats``."""
+    scenario = four_axis_scenario("RNTC", duration)
+    runs = {"baseline": [], "closed_loop": [], "plant_only": []}
+    for _ in range(repeats):
+        with baseline_stages():
+            runs["baseline"].append(timed_closed_loop(baseline_scenario(scenario)))
+        runs["closed_loop"].append(timed_closed_loop(scenario))
+        runs["plant_only"].append(plant_only(duration))
+    best = {name: max(r, key=lambda x: x["realtime_factor"]) for name, r in runs.items()}
+    closed, base = best["closed_loop"], best["baseline"]
+    plant = best["plant_only"]
+    return {
+        "baseline_realtime_factor": base["realtime_factor"],
+        "speed_closed_loop_realtime_factor": closed["realtime_factor"],
+        "speedup": closed["realtime_factor"] / base["realtime_factor"],
+        "plant_only_realtime_factor": plant["realtime_factor"],
+        "digital_share_ratio": closed["realtime_factor"] / plant["realtime_factor"],
+        "speed_runs": {name: [round(r["realtime_factor"], 3) for r in rs]
+                       for name, rs in runs.items()},
+        "counts": {name: {k: v for k, v in r.items() if k.endswith("_per_s")}
+                   for name, r in best.items()},
+    }
+
+
 def four_axis_run(kind: str, duration: float):
-    scenario = Scenario(name=f"benchmark_{kind}", duration=duration,
-                        command=four_axis_command(fade_in=1.0),
-                        controller=ControllerConfig(kind=kind))
-    result = run_scenario(scenario)
+    result = run_scenario(four_axis_scenario(kind, duration))
     if not result.ok:
         raise SystemExit(f"the {kind} benchmark run did not complete: {result.message}")
     return result
@@ -70,7 +157,8 @@ def time_updates(system, logs: dict, output: str, initialize=None, repeats: int 
             "p99_us": float(np.percentile(samples, 99)), "updates": int(samples.size)}
 
 
-def benchmark(duration: float) -> dict:
+def benchmark(duration: float, repeats: int = 2) -> dict:
+    speed = speed_comparison(duration, repeats)
     rntc = four_axis_run("RNTC", duration)
     scenario, logs = rntc.scenario, rntc.logs
     q0 = rntc.loop.initial_pose()
@@ -83,6 +171,7 @@ def benchmark(duration: float) -> dict:
     pidffc = four_axis_run("PIDFFC", duration)
     fk = logs["fk_status"]
     return {
+        **speed,
         "estimator_us": est["mean_us"],
         "controller_us": controllers["RNTC"]["mean_us"],
         "estimator_plus_controller_us": est["mean_us"] + controllers["RNTC"]["mean_us"],
@@ -111,10 +200,14 @@ def main(argv=None) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--duration", type=float, default=10.0,
                         help="simulated seconds of the four-axis command (default 10)")
+    parser.add_argument("--repeats", type=int, default=2,
+                        help="interleaved repetitions of the speed comparison (default 2)")
     args = parser.parse_args(argv)
     if not args.duration > 1.0:
         parser.error(f"--duration = {args.duration!r} is invalid: allowed > 1 s")
-    result = benchmark(args.duration)
+    if not args.repeats >= 1:
+        parser.error(f"--repeats = {args.repeats!r} is invalid: allowed >= 1")
+    result = benchmark(args.duration, args.repeats)
     if args.json:
         print(json.dumps(result))
         return
@@ -126,6 +219,11 @@ def main(argv=None) -> None:
           f"({result['closed_loop_simulated_s']:.1f} s in "
           f"{result['closed_loop_wall_time_s']:.2f} s)")
     print(f"PIDFFC closed loop    {result['pidffc_realtime_factor']:8.2f} x realtime")
+    for key in ("baseline_realtime_factor", "speed_closed_loop_realtime_factor", "speedup",
+                "plant_only_realtime_factor", "digital_share_ratio"):
+        print(f"{key:34s} {result[key]:8.3f}")
+    for name, per_s in result["counts"].items():
+        print(f"{name:12s} " + ", ".join(f"{k} {v:.0f}" for k, v in per_s.items()))
 
 
 if __name__ == "__main__":

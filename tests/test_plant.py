@@ -16,6 +16,7 @@ from stewart_drake.errors import ConfigurationError
 from stewart_drake.friction import FrictionConfig
 from stewart_drake.geometry import CylinderParameters, PlatformGeometry
 from stewart_drake.kinematics import euler_rate_matrix, inverse_kinematics, jacobian, leg_vectors
+from stewart_drake.leg_stiffness import LegStiffnessEstimate
 from stewart_drake.nominal_model import GRAVITY, NominalPlateModel
 from stewart_drake.plant import PlantConfig, add_stewart_platform, build_platform_diagram
 
@@ -206,8 +207,13 @@ def test_end_stops_hold_a_step_into_the_stroke_ends_with_friction_on(geometry, h
     lo, hi = geometry.stroke
     assert np.all(np.isfinite(run.leg_lengths))
     assert run.leg_lengths.min() > lo - 1.5 * bound and run.leg_lengths.max() < hi + 1.5 * bound
+    # The step of a saturated force rings the rod's axial mode (damping ratio zeta, see
+    # docs/leg_stiffness.md): a second-order system overshoots a step load by
+    # 1 + exp(-pi zeta / sqrt(1 - zeta^2)) (1.91 at zeta = 0.03; measured 1.2-1.5).
+    zeta = LegStiffnessEstimate().damping_ratio
+    overshoot = 1.0 + np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta**2))
     axial_gap = geometry.cylinder.effort_limit / PlantConfig().bushing_stiffness
-    assert run.closure_gap.max() < 1.5 * axial_gap
+    assert run.closure_gap.max() < overshoot * axial_gap
 
 
 # -- bad input ---------------------------------------------------------------------------

@@ -1,0 +1,80 @@
+"""The closed loop as it was before issue 7, rebuilt for the benchmarks' baseline.
+
+- plant: bushings of 1e7 N/m along the leg and 3e6 N/m across, 500 N s/m on every axis;
+- integrator: fixed-step semi-explicit Euler at 0.5 ms;
+- stages: the numpy steps (``PoseEstimator.reference_step``, ``ForceController
+  .reference_step``, ``PlatformTruth.reference_evaluate`` and the numpy gyro), which are
+  the code the compiled kernels replaced.
+
+``with baseline_stages(): run(baseline_scenario(scenario))`` runs it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+
+from pydrake.systems.analysis import SimulatorConfig
+
+from stewart_drake.controllers import JointSpacePidController, TaskSpaceController
+from stewart_drake.estimator import PoseEstimator
+from stewart_drake.kinematics import body_angular_velocity
+from stewart_drake.plant import PlatformTruth
+from stewart_drake.sensors import RateGyro
+
+BASELINE_CLOSURE = dict(bushing_stiffness=1e7, bushing_lateral_stiffness=3e6,
+                        bushing_damping=500.0, bushing_lateral_damping=500.0)
+BASELINE_STEP = 0.0005
+
+
+def baseline_plant(plant_config):
+    """``plant_config`` with the pre-issue-7 closure."""
+    return dataclasses.replace(plant_config, **BASELINE_CLOSURE)
+
+
+def baseline_simulator_config() -> SimulatorConfig:
+    return SimulatorConfig(integration_scheme="semi_explicit_euler",
+                           max_step_size=BASELINE_STEP, use_error_control=False,
+                           target_realtime_rate=0.0, publish_every_time_step=False)
+
+
+def baseline_scenario(scenario):
+    """``scenario`` with the pre-issue-7 closure and integrator."""
+    return dataclasses.replace(scenario, plant=baseline_plant(scenario.plant),
+                               simulator=baseline_simulator_config())
+
+
+def _estimator_step(self, context, x):
+    return self.reference_step(x, self._lengths_port.Eval(context))
+
+
+def _controller_step(self, context, x):
+    return self.reference_step(context, x)
+
+
+def _truth_evaluate(self, x):
+    return self.reference_evaluate(x)
+
+
+def _gyro_true_value(self, context):
+    eta = self.get_input_port(0).Eval(context)[3:6]
+    eta_dot = self.get_input_port(1).Eval(context)[3:6]
+    return body_angular_velocity(eta, eta_dot)
+
+
+@contextlib.contextmanager
+def baseline_stages():
+    """Inside: every stage built or run uses its numpy step (the pre-issue-7 code)."""
+    patches = [(PoseEstimator, "_step", _estimator_step),
+               (TaskSpaceController, "_step", _controller_step),
+               (JointSpacePidController, "_step", _controller_step),
+               (PlatformTruth, "evaluate", _truth_evaluate),
+               (RateGyro, "_true_value", _gyro_true_value)]
+    saved = [(cls, name, cls.__dict__[name]) for cls, name, _ in patches]
+    try:
+        for cls, name, function in patches:
+            setattr(cls, name, function)
+        yield
+    finally:
+        for cls, name, function in saved:
+            setattr(cls, name, function)
