@@ -36,9 +36,11 @@ METRICS_START = 1.0  # s: the end of the command's fade-in
 #   separate "bounded and paper-like" from a loop that rings or drifts.
 RNTC_MAX_TRANSLATION_MM = 1.0
 RNTC_MAX_ROTATION_DEG = 0.3
-# The bushings (1e7 N/m) carry the plate's share of the load, about 40 N of weight per leg
-# plus small inertial forces on this command (< 1.4 rad/s^2): 0.01 mm = 100 N per joint.
-MAX_CLOSURE_GAP_MM = 0.01
+# The bushings (the legs' 5e7 N/m, docs/leg_stiffness.md) carry the plate's share of the
+# load, about 40 N of weight per leg plus small inertial forces on this command
+# (< 1.4 rad/s^2), and the legs' own few newtons across them (5e6 N/m): 0.005 mm = 250 N
+# along a leg (issue 7's bound).
+MAX_CLOSURE_GAP_MM = 0.005
 
 # Stability bounds of the baselines over a shorter run (mm, deg). The joint-space PID without
 # the friction feed-forward fights the breakaway force 1.2 Fc <= 106 N with its proportional

@@ -179,6 +179,8 @@ def drive_beyond_stroke(geometry, heave, config, kd=4000.0):
 def test_end_stops_hold_the_rods_inside_the_stroke(geometry, heave):
     """Friction off, so kd = 2000 N s/m (see run_leg_pd)."""
     run = drive_beyond_stroke(geometry, heave, PlantConfig(friction=NO_FRICTION), kd=2000.0)
+    # The legs (5e7 N/m) deflect by the force they pass to the plate: a few hundred N.
+    assert run.closure_gap.max() < 0.05e-3
     stops = EndStopConfig()
     # Static bound: the saturated cylinder force plus the plate's weight on one stop.
     bound = (geometry.cylinder.effort_limit + geometry.plate_mass * GRAVITY) \
@@ -236,6 +238,9 @@ def test_missing_model_file_is_named():
     (lambda: PlantConfig(bushing_stiffness=10.0), "plant.bushing_stiffness"),
     (lambda: PlantConfig(bushing_damping=-1.0), "plant.bushing_damping"),
     (lambda: PlantConfig(discrete_time_step=0.5), "plant.discrete_time_step"),
+    (lambda: PlantConfig(closure="ball_constraint", discrete_time_step=0.002),
+     "plant.discrete_time_step"),
+    (lambda: PlantConfig(bushing_lateral_damping=-1.0), "plant.bushing_lateral_damping"),
     (lambda: FrictionConfig(coulomb=[32.0] * 5), "friction.coulomb"),
     (lambda: FrictionConfig(coulomb=[32.0, -1.0, 40, 50, 60, 70]), "friction.coulomb[1]"),
     (lambda: FrictionConfig(viscous=[600.0] * 5 + [np.nan]), "friction.viscous[5]"),
