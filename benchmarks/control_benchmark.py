@@ -41,7 +41,12 @@ from stewart_drake.controllers import make_controller
 from stewart_drake.estimator import PoseEstimator
 from stewart_drake.gains import CONTROLLER_KINDS, ControllerConfig
 from stewart_drake.plant import build_platform_diagram, default_simulator_config
-from stewart_drake.runner import PROGRESS_INTERVAL, _divergence_monitor, run_scenario
+from stewart_drake.runner import (
+    PROGRESS_INTERVAL,
+    _divergence_monitor,
+    advance_monitored,
+    run_scenario,
+)
 from stewart_drake.scenarios import Scenario
 
 #: Recorded signal feeding each input port of the stages.
@@ -64,24 +69,30 @@ def counts(simulator, duration: float) -> dict:
             "discrete_updates_per_s": simulator.get_num_discrete_updates() / duration}
 
 
-def timed_closed_loop(scenario: Scenario) -> dict:
+def timed_closed_loop(scenario: Scenario, per_step_monitor: bool = False) -> dict:
     """``run_scenario``'s simulation (same diagram, monitor, 0.1 s chunks), timed, with
-    the simulator's counts."""
+    the simulator's counts. ``per_step_monitor``: the divergence check as a Simulator
+    monitor called at every integrator step, as before issue 7."""
     loop = build_closed_loop(scenario)
     simulator = Simulator(loop.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
     loop.initialize(context)
-    tripped = []
-    simulator.set_monitor(_divergence_monitor(loop, tripped))
-    start = time.perf_counter()
+    monitor = _divergence_monitor(loop, [])
+    if per_step_monitor:
+        simulator.set_monitor(monitor)
+    start, cpu = time.perf_counter(), time.process_time()
     simulator.Initialize()
     t = 0.0
     while t < scenario.duration:
         t = min(scenario.duration, t + PROGRESS_INTERVAL)
-        simulator.AdvanceTo(t)
-    wall = time.perf_counter() - start
+        if per_step_monitor:
+            simulator.AdvanceTo(t)
+        else:
+            advance_monitored(simulator, t, monitor)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     return {"realtime_factor": scenario.duration / wall, "wall_s": wall,
+            "cpu_realtime_factor": scenario.duration / cpu,
             **counts(simulator, scenario.duration)}
 
 
@@ -95,11 +106,12 @@ def plant_only(duration: float) -> dict:
     plant_context = platform.plant.GetMyMutableContextFromRoot(context)
     forces = platform.static_balance(plant_context, scenario.geometry.home_pose)
     diagram.GetInputPort("cylinder_forces").FixValue(context, forces)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     simulator.Initialize()
     simulator.AdvanceTo(duration)
-    wall = time.perf_counter() - start
-    return {"realtime_factor": duration / wall, "wall_s": wall, **counts(simulator, duration)}
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    return {"realtime_factor": duration / wall, "wall_s": wall,
+            "cpu_realtime_factor": duration / cpu, **counts(simulator, duration)}
 
 
 def speed_comparison(duration: float, repeats: int) -> dict:
@@ -108,7 +120,8 @@ def speed_comparison(duration: float, repeats: int) -> dict:
     runs = {"baseline": [], "closed_loop": [], "plant_only": []}
     for _ in range(repeats):
         with baseline_stages():
-            runs["baseline"].append(timed_closed_loop(baseline_scenario(scenario)))
+            runs["baseline"].append(timed_closed_loop(baseline_scenario(scenario),
+                                                      per_step_monitor=True))
         runs["closed_loop"].append(timed_closed_loop(scenario))
         runs["plant_only"].append(plant_only(duration))
     best = {name: max(r, key=lambda x: x["realtime_factor"]) for name, r in runs.items()}
@@ -120,7 +133,13 @@ def speed_comparison(duration: float, repeats: int) -> dict:
         "speedup": closed["realtime_factor"] / base["realtime_factor"],
         "plant_only_realtime_factor": plant["realtime_factor"],
         "digital_share_ratio": closed["realtime_factor"] / plant["realtime_factor"],
-        "speed_runs": {name: [round(r["realtime_factor"], 3) for r in rs]
+        # The same from CPU time (time.process_time): robust to other processes sharing
+        # the cores, which stretch wall time.
+        "cpu_speedup": closed["cpu_realtime_factor"] / base["cpu_realtime_factor"],
+        "cpu_digital_share_ratio": closed["cpu_realtime_factor"]
+        / plant["cpu_realtime_factor"],
+        "speed_runs": {name: [(round(r["realtime_factor"], 3),
+                               round(r["cpu_realtime_factor"], 3)) for r in rs]
                        for name, rs in runs.items()},
         "counts": {name: {k: v for k, v in r.items() if k.endswith("_per_s")}
                    for name, r in best.items()},

@@ -21,6 +21,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.trajectories import PiecewisePolynomial
 
+from . import kernels
 from .errors import ConfigurationError, require
 from .geometry import PlatformGeometry
 from .kinematics import inverse_kinematics
@@ -183,6 +184,10 @@ class Trajectory:
             self._B[k, s.axis_index] = s.amplitude_si
         self._terms = [(s.axis_index, s.amplitude_si, 2.0 * math.pi * s.frequency,
                         math.radians(s.phase)) for s in sinusoids]
+        self._kernel_args = (np.array([s.axis_index for s in sinusoids], dtype=np.int64),
+                             np.array([s.amplitude_si for s in sinusoids], dtype=float),
+                             self._omega.astype(float), self._phase.astype(float),
+                             self.fade_in, self.home)
         self._spline = pose_spline
         if pose_spline is not None:
             self._spline_rates = (pose_spline.derivative(1), pose_spline.derivative(2))
@@ -201,6 +206,15 @@ class Trajectory:
         if t.ndim == 0:
             return q[0], qd[0], qdd[0]
         return q, qd, qdd
+
+    def reference_vector(self, t: float) -> np.ndarray:
+        """``[q_d, qdot_d, qddot_d](t)`` (18,) for one time: the command source's call
+        (one compiled call without a pose table, kernels.sinusoid_reference)."""
+        if self._spline is not None:
+            return np.concatenate(self.evaluate(float(t)))
+        out = np.empty(18)
+        kernels.sinusoid_reference(float(t), *self._kernel_args, out)
+        return out
 
     def _evaluate_sinusoids_at(self, t: float):
         """The same as the array path for one time and no CSV table, in plain floats: the
@@ -305,7 +319,7 @@ class TaskSpaceCommand(LeafSystem):
         self.DeclareStateOutputPort("reference", self._state)
 
     def _reference(self, t: float) -> np.ndarray:
-        return np.concatenate(self.trajectory.evaluate(t))
+        return self.trajectory.reference_vector(t)
 
     def _sample(self, context, discrete_state) -> None:
         discrete_state.get_mutable_vector(self._state).SetFromVector(

@@ -474,3 +474,41 @@ def body_rates(eta, eta_dot, out):
     out[0] = eta_dot[0] - sb * eta_dot[2]
     out[1] = ca * eta_dot[1] + sa * cb * eta_dot[2]
     out[2] = -sa * eta_dot[1] + ca * cb * eta_dot[2]
+
+
+# -- the command and the sensors' digitisation (commands.Trajectory, sensors) --------------
+@njit
+def sinusoid_reference(t, axes, amplitudes, omegas, phases, fade_in, home, out):
+    """[q_d, qdot_d, qddot_d](t) (18) of home + e(t) sum_k A_k sin(w_k t + phi_k) u_k with
+    the quintic fade-in e (commands.Trajectory without a pose table)."""
+    o = np.zeros(6)
+    do = np.zeros(6)
+    ddo = np.zeros(6)
+    for k in range(axes.size):
+        s, c = math.sin(omegas[k] * t + phases[k]), math.cos(omegas[k] * t + phases[k])
+        a, w = amplitudes[k], omegas[k]
+        o[axes[k]] += a * s
+        do[axes[k]] += a * w * c
+        ddo[axes[k]] -= a * w * w * s
+    e, de, dde = 1.0, 0.0, 0.0
+    if fade_in > 0.0 and t < fade_in:
+        x = min(max(t / fade_in, 0.0), 1.0)
+        e = x**3 * (10.0 + x * (-15.0 + 6.0 * x))
+        de = 30.0 * x**2 * (1.0 - x) ** 2 / fade_in
+        dde = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / fade_in**2
+    for i in range(6):
+        out[i] = home[i] + e * o[i]
+        out[6 + i] = de * o[i] + e * do[i]
+        out[12 + i] = dde * o[i] + 2.0 * de * do[i] + e * ddo[i]
+
+
+@njit
+def digitise(value, noise, step, lo_code, hi_code, out):
+    """``clip(round((value + noise) / step), lo_code, hi_code) * step`` (no-op rounding for
+    ``step = 0``): an encoder or A/D reading (sensors.quantise)."""
+    for i in range(value.size):
+        v = value[i] + noise[i]
+        if step > 0.0:
+            out[i] = min(max(float(round(v / step)), lo_code), hi_code) * step
+        else:
+            out[i] = v

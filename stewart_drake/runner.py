@@ -52,12 +52,11 @@ class RunResult:
 
 
 def _divergence_monitor(loop: ClosedLoop, tripped: list):
-    """A Simulator monitor that stops the run on a NaN state or a tracking error past
+    """A monitor that stops the run on a NaN state or a tracking error past
     DIVERGENCE_LIMITS; it appends its reason to ``tripped`` so the run is marked diverged.
 
-    The Simulator calls it after every integrator step (0.5 ms); it looks every
-    ``MONITOR_PERIOD`` (30 ms: a diverging 3 ms loop grows far slower than that, and the
-    check costs a trajectory evaluation), soon enough and off the hot path.
+    :func:`advance_monitored` calls it every ``MONITOR_PERIOD`` (30 ms: a diverging 3 ms
+    loop grows far slower than that), soon enough and off the integrator's hot path.
     """
     plant, truth = loop.platform.plant, loop.platform.truth
     period, next_check = MONITOR_PERIOD, [0.0]
@@ -85,6 +84,20 @@ def _divergence_monitor(loop: ClosedLoop, tripped: list):
     return monitor
 
 
+def advance_monitored(simulator, t_end: float, monitor) -> None:
+    """``simulator.AdvanceTo(t_end)`` in chunks ending on multiples of MONITOR_PERIOD,
+    calling ``monitor(root_context)`` after each; a failed status raises RuntimeError. (A
+    ``Simulator.set_monitor`` callback would cost a Python call at every integrator step.)
+    """
+    context = simulator.get_context()
+    while context.get_time() < t_end:
+        chunk = (math.floor(context.get_time() / MONITOR_PERIOD + 1e-9) + 1) * MONITOR_PERIOD
+        simulator.AdvanceTo(min(t_end, chunk))
+        status = monitor(context)
+        if status.severity() == EventStatus.Severity.kFailed:
+            raise RuntimeError(status.message())
+
+
 def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
                  html_replay: bool | None = None, controller=None) -> RunResult:
     """Simulate ``scenario`` (validated first: a ConfigurationError leaves nothing written).
@@ -108,7 +121,7 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
     context = simulator.get_mutable_context()
     loop.initialize(context)
     tripped = []
-    simulator.set_monitor(_divergence_monitor(loop, tripped))
+    monitor = _divergence_monitor(loop, tripped)
     if html_replay:
         start_recording(loop.visualizer, live=live)
     status, message = "completed", ""
@@ -118,7 +131,7 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
         t = 0.0
         while t < scenario.duration:
             t = min(scenario.duration, t + PROGRESS_INTERVAL)
-            simulator.AdvanceTo(t)
+            advance_monitored(simulator, t, monitor)
             if progress is not None:
                 progress(t, scenario.duration)
     except KeyboardInterrupt:

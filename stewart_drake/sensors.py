@@ -118,8 +118,9 @@ class _SampleAndHoldSensor(LeafSystem):
 
     def _sample(self, context, discrete_state) -> None:
         k = int(context.get_discrete_state(self._counter_index).GetAtIndex(0))
-        reading = self._digitise(self._true_value(context)
-                                 + self._noise[k % NOISE_TABLE_LENGTH])
+        reading = np.empty(self._size)
+        kernels.digitise(np.asarray(self._true_value(context), dtype=float),
+                         self._noise[k % NOISE_TABLE_LENGTH], *self._digitiser, reading)
         discrete_state.get_mutable_vector(self._held_index).SetFromVector(reading)
         discrete_state.get_mutable_vector(self._counter_index).SetAtIndex(0, k + 1)
 
@@ -155,6 +156,7 @@ class LengthSensor(_SampleAndHoldSensor):
         self.config = config if config is not None else LengthSensorConfig()
         self.config.validate()  # again: a YAML loader sets fields after __post_init__
         self._resolution = self.config.resolution
+        self._digitiser = (float(self._resolution), -math.inf, math.inf)  # step, code range
         self.DeclareVectorInputPort("true_lengths", 6)
         self._declare_sensor("measured_lengths", 6, self.config.period,
                              self.config.noise_std, self.config.seed,
@@ -187,6 +189,7 @@ class RateGyro(_SampleAndHoldSensor):
         self._lsb = self.config.lsb
         half = 2 ** (self.config.bits - 1)
         self._code_range = (-half, half - 1)
+        self._digitiser = (float(self._lsb), float(-half), float(half - 1))
         self._pose = self.DeclareVectorInputPort("task_pose", 6)
         self._velocity = self.DeclareVectorInputPort("task_velocity", 6)
         self._declare_sensor("angular_velocity", 3, self.config.period,

@@ -137,3 +137,23 @@ def test_body_rates_equal_the_rotation_formula():
         out = np.empty(3)
         kernels.body_rates(eta, eta_dot, out)
         np.testing.assert_allclose(out, body_angular_velocity(eta, eta_dot), atol=1e-13)
+
+
+def test_sinusoid_reference_equals_the_trajectory():
+    from stewart_drake.commands import four_axis_command, trajectory
+    traj = trajectory(four_axis_command(fade_in=1.0), GEOMETRY)
+    for t in (0.0, 0.25, 0.999, 1.0, 2.7):
+        np.testing.assert_allclose(traj.reference_vector(t),
+                                   np.concatenate(traj.evaluate(np.array(t))), atol=1e-14)
+
+
+def test_digitise_equals_quantise_and_clips():
+    from stewart_drake.sensors import quantise
+    value, noise = RNG.normal(size=6) * 1e-3, RNG.normal(size=6) * 1e-5
+    out = np.empty(6)
+    kernels.digitise(value, noise, 2.5e-6, -np.inf, np.inf, out)
+    np.testing.assert_array_equal(out, quantise(value + noise, 2.5e-6))
+    kernels.digitise(np.array([5.0, -5.0, 0.3]), np.zeros(3), 0.1, -20.0, 19.0, out[:3])
+    np.testing.assert_allclose(out[:3], [1.9, -2.0, 0.3])
+    kernels.digitise(value, noise, 0.0, -np.inf, np.inf, out)
+    np.testing.assert_array_equal(out, value + noise)
