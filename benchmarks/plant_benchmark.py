@@ -4,8 +4,8 @@
 
 Simulates the paper's four-axis command (SPEC 7, faded in over 0.5 s) under the 3 ms
 SampledLegPD with friction in the loop, default closure and integrator, and reports the
-real-time factor, the largest loop-closure gap and the derivative evaluations per simulated
-second; then the same for radau3 at accuracy 1e-3 and for the ball-constraint closure; then
+real-time factor, the largest loop-closure gap and the simulator's steps, derivative
+evaluations and discrete updates per simulated second; then the same for radau3 at accuracy 1e-3 and for the ball-constraint closure; then
 one warm-started forward-kinematics solve and batched solves per second.
 """
 
@@ -33,10 +33,13 @@ def simulate(geometry, config, duration, simulator_config=None) -> dict:
     run = run_leg_pd(geometry, config, four_axis_reference(geometry), duration,
                      simulator_config=simulator_config, log_period=0.003)
     wall = run.advance_wall_s  # the simulation alone, not building or initialising
-    evaluations = run.simulator.get_integrator().get_num_derivative_evaluations()
+    simulator = run.simulator
+    evaluations = simulator.get_integrator().get_num_derivative_evaluations()
     return {"realtime_factor": duration / wall, "wall_s": wall,
             "max_closure_gap_mm": 1e3 * float(run.closure_gap.max()),
-            "derivative_evaluations_per_s": evaluations / duration}
+            "steps_per_s": simulator.get_num_steps_taken() / duration,
+            "derivative_evaluations_per_s": evaluations / duration,
+            "discrete_updates_per_s": simulator.get_num_discrete_updates() / duration}
 
 
 def fk_timings(geometry, batch_size: int) -> dict:
