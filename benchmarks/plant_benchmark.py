@@ -5,8 +5,9 @@
 Simulates the paper's four-axis command (SPEC 7, faded in over 0.5 s) under the 3 ms
 SampledLegPD with friction in the loop, default closure and integrator, and reports the
 real-time factor, the largest loop-closure gap and the simulator's steps, derivative
-evaluations and discrete updates per simulated second; then the same for radau3 at accuracy 1e-3 and for the ball-constraint closure; then
-one warm-started forward-kinematics solve and batched solves per second.
+evaluations and discrete updates per simulated second; then the same for radau3 at
+accuracy 1e-3 and for the ball-constraint closure; then one warm-started
+forward-kinematics solve and batched solves per second.
 """
 
 from __future__ import annotations
