@@ -266,8 +266,12 @@ def make_controller(config: ControllerConfig, geometry: PlatformGeometry,
     feed_forward = config.feed_forward if config.uses_feed_forward else None
     if config.kind in ("RNTC", "NCFFC"):
         robust = config.robust if config.kind == "RNTC" else None
+        model = None
+        if config.nominal_model == "plate_and_legs":
+            from .plant_task_model import PlatformNominalModel
+            model = PlatformNominalModel(geometry)
         system = TaskSpaceController(geometry, config.task_space, robust, feed_forward,
-                                     period)
+                                     period, model=model)
     else:
         system = JointSpacePidController(geometry, config.pid, feed_forward, period)
     system.set_name(config.kind)

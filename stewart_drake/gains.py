@@ -232,6 +232,10 @@ class FrictionFeedForwardConfig:
 
 
 CONTROLLER_KINDS = ("RNTC", "NCFFC", "PIDFFC", "PID")
+#: The task-space laws' nominal model: ``plate`` (the paper's M0, C0, G0 of the plate alone)
+#: or, beyond the paper, ``plate_and_legs`` (plus the legs' and rotors' inertia and weight
+#: computed from the plant, plant_task_model.PlatformNominalModel).
+NOMINAL_MODELS = ("plate", "plate_and_legs")
 
 
 @dataclass
@@ -241,6 +245,8 @@ class ControllerConfig:
     ``RNTC`` = Eq. 13 + 15; ``NCFFC`` = Eq. 13 (the robust term is ignored); ``PIDFFC`` =
     joint-space PID + ``f_f0``; ``PID`` = the same without ``f_f0`` (``feed_forward.enabled``
     is ignored). ``feed_forward.enabled = False`` switches ``f_f0`` off for the others.
+    ``nominal_model`` = ``plate_and_legs`` gives RNTC / NCFFC a nominal model that includes
+    the legs and rotors (beyond the paper; ``plate``, the default, is the paper's).
     """
 
     kind: str = "RNTC"
@@ -248,6 +254,7 @@ class ControllerConfig:
     robust: RobustTermConfig = field(default_factory=RobustTermConfig)
     pid: JointPidGains = field(default_factory=JointPidGains)
     feed_forward: FrictionFeedForwardConfig = field(default_factory=FrictionFeedForwardConfig)
+    nominal_model: str = "plate"  # RNTC / NCFFC only; see NOMINAL_MODELS
 
     def __post_init__(self):
         self.validate()
@@ -255,6 +262,8 @@ class ControllerConfig:
     def validate(self) -> None:
         require(self.kind in CONTROLLER_KINDS, "controller.kind", self.kind,
                 f"one of {', '.join(CONTROLLER_KINDS)}")
+        require(self.nominal_model in NOMINAL_MODELS, "controller.nominal_model",
+                self.nominal_model, f"one of {', '.join(NOMINAL_MODELS)}")
         if self.kind in ("RNTC", "NCFFC"):
             self.task_space.validate("controller.task_space")
             self.robust.validate("controller.robust")
@@ -270,64 +279,37 @@ class ControllerConfig:
 # --------------------------------------------------------------------------------------
 # Design aid: the bounds behind the robust term's defaults (docs/robust_term.md)
 # --------------------------------------------------------------------------------------
+def _plant_task_model(geometry):
+    """The plant's task-space model for ``geometry`` (cached per geometry's values)."""
+    from .plant_task_model import PlantTaskModel
+    key = repr(geometry)
+    model = _TASK_MODELS.get(key)
+    if model is None:
+        if len(_TASK_MODELS) > 8:
+            _TASK_MODELS.clear()
+        model = _TASK_MODELS[key] = PlantTaskModel(geometry)
+    return model
+
+
+_TASK_MODELS: dict = {}
+
+
 def leg_mass_matrix(geometry, q) -> np.ndarray:
-    """Task-space inertia of the six legs the nominal model leaves out (SPEC section 2).
-
-    A rigid-leg energy model: the housing swings about the base joint (centre of mass at
-    ``housing_com``), the rod slides and swings with the tip (centre of mass half a rod
-    length below it), the rotor's reflected mass ``rotor_inertia gear_ratio^2`` moves with
-    ``ldot``; the two bodies' transverse inertia (slender cylinders) turns with the leg.
-    """
-    from .kinematics import euler_rate_matrix, leg_vectors, rotation_matrix
-    cyl = geometry.cylinder
-    d = leg_vectors(geometry, q)
-    Rb = geometry.top_points @ rotation_matrix(q[3:6]).T
-    E = euler_rate_matrix(q[3:6])
-    i_perp = (cyl.housing_mass * (3 * cyl.housing_radius**2 + cyl.housing_length**2)
-              + cyl.rod_mass * (3 * cyl.rod_radius**2 + cyl.rod_length**2)) / 12.0
-    M = np.zeros((6, 6))
-    for i in range(6):
-        length = float(np.linalg.norm(d[i]))
-        n = d[i] / length
-        r_rod = length - 0.5 * cyl.rod_length
-        axial = cyl.rod_mass + cyl.reflected_mass
-        transverse = (cyl.rod_mass * r_rod**2 + cyl.housing_mass * cyl.housing_com**2
-                      + i_perp) / length**2
-        P = np.outer(n, n)
-        inertia = axial * P + transverse * (np.eye(3) - P)
-        # tip velocity v_b = pdot + omega x Rb = [I, -[Rb]x E] qdot
-        x, y, z = Rb[i]
-        J_b = np.hstack([np.eye(3), -np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]]) @ E])
-        M += J_b.T @ inertia @ J_b
-    return M
+    """Task-space inertia of the six legs the nominal model leaves out (SPEC section 2):
+    the plant's own, Drake's mass matrix of the housings, rods and rotors (reflected
+    inertia) projected through the loop closures (:mod:`.plant_task_model`)."""
+    return _plant_task_model(geometry).legs_mass_matrix(np.asarray(q, dtype=float))
 
 
-def leg_potential(geometry, q) -> float:
-    """Gravitational potential of the legs' housings and rods (J), z from the base plane."""
-    from .kinematics import leg_vectors
-    from .nominal_model import GRAVITY
-    cyl = geometry.cylinder
-    d = leg_vectors(geometry, q)
-    length = np.linalg.norm(d, axis=1)
-    nz = d[:, 2] / length
-    return float(GRAVITY * np.sum(cyl.housing_mass * cyl.housing_com * nz
-                                  + cyl.rod_mass * (length - 0.5 * cyl.rod_length) * nz))
+def leg_gravity(geometry, q) -> np.ndarray:
+    """The legs' weight as a task-space force ``G_legs(q)`` (the plant's)."""
+    return _plant_task_model(geometry).legs_gravity(np.asarray(q, dtype=float))
 
 
-def _leg_generalized_force(geometry, q, qd, qdd, h: float = 1e-6) -> np.ndarray:
-    """``dM qddot + dC qdot + dG`` of the legs, by finite differences of their Lagrangian."""
-    M = leg_mass_matrix(geometry, q)
-    Mdot = (leg_mass_matrix(geometry, q + h * qd)
-            - leg_mass_matrix(geometry, q - h * qd)) / (2 * h)
-    dT = np.zeros(6)
-    dV = np.zeros(6)
-    for k in range(6):
-        e = np.zeros(6)
-        e[k] = h
-        dM = leg_mass_matrix(geometry, q + e) - leg_mass_matrix(geometry, q - e)
-        dT[k] = 0.5 * qd @ dM @ qd / (2 * h)
-        dV[k] = (leg_potential(geometry, q + e) - leg_potential(geometry, q - e)) / (2 * h)
-    return M @ qdd + Mdot @ qd - dT + dV
+def _leg_generalized_force(geometry, q, qd, qdd) -> np.ndarray:
+    """``dM qddot + dC qdot + dG`` of the legs: the plant's inverse dynamics of the closed
+    chain, projected to task coordinates."""
+    return _plant_task_model(geometry).legs_inverse_dynamics(q, qd, qdd)
 
 
 def sampled_spectral_radius(mass: np.ndarray, gains: TaskSpaceGains, s_gain: float = 0.0,

@@ -48,19 +48,30 @@ class SampledLegPD(LeafSystem):
         require(self._f0.shape == (6,) and bool(np.all(np.isfinite(self._f0))),
                 "leg_pd.feedforward", self._f0.tolist(), "6 finite forces (N)")
         self._limit = geometry.cylinder.effort_limit
+        self._period = float(period)
         self.DeclareVectorInputPort("leg_lengths", 6)
         self.DeclareVectorInputPort("leg_velocities", 6)
         state = self.DeclareDiscreteState(BasicVector(self._f0.copy()))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareStateOutputPort("force", state)
 
-    def _update(self, context, discrete_state):
-        q_d, qdot_d = self._reference(context.get_time())
+    @property
+    def period(self) -> float:
+        return self._period
+
+    def force(self, t: float, lengths, velocities) -> np.ndarray:
+        """The law at sample time ``t`` for measured ``lengths`` and ``velocities`` (also
+        run on the MuJoCo twin, :mod:`.mujoco_model`)."""
+        q_d, qdot_d = self._reference(t)
         l_d, J_d = self._kinematics.residual_and_jacobian(q_d, _ZEROS6)
         ldot_d = J_d @ qdot_d
-        e = l_d - self.get_input_port(0).Eval(context)
-        edot = ldot_d - self.get_input_port(1).Eval(context)
-        f = np.clip(self._f0 + self._kp * e + self._kd * edot, -self._limit, self._limit)
+        e = l_d - lengths
+        edot = ldot_d - velocities
+        return np.clip(self._f0 + self._kp * e + self._kd * edot, -self._limit, self._limit)
+
+    def _update(self, context, discrete_state):
+        f = self.force(context.get_time(), self.get_input_port(0).Eval(context),
+                       self.get_input_port(1).Eval(context))
         discrete_state.get_mutable_vector(0).SetFromVector(f)
 
 
