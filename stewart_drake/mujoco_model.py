@@ -42,6 +42,9 @@ from .model import leg_home_rotations
 from .nominal_model import GRAVITY
 
 FRICTION_MODES = ("lugre", "frictionloss", "none")
+#: Largest default MuJoCo step (s): the Drake plant's default fixed step when it has one, at
+#: most this (an error-controlled Drake integrator reports a large maximum step).
+MAX_DEFAULT_STEP = 5e-4
 #: Payload cylinder radius of plant.py (a payload welded on the plate).
 _PAYLOAD_RADIUS = 0.12
 
@@ -89,8 +92,9 @@ def mujoco_mjcf(geometry: PlatformGeometry | None = None, config=None,
     """MJCF text of the platform (see the module docstring).
 
     ``time_step`` defaults to the Drake plant's default fixed step; the ``connect``
-    equalities use ``solref = (constraint_time_constant, 1)``, by default two steps (the
-    stiffest MuJoCo recommends), and ``solimp`` near 1 (stiff at any load).
+    equalities (and ``frictionloss``) use ``solref = (constraint_time_constant, 1)``, by
+    default two steps (the stiffest MuJoCo recommends), and ``solimp`` near 1 (stiff at any
+    load): a loop stretches about 1e-9 m under the legs' static load.
     """
     from .plant import PlantConfig, default_simulator_config  # plant imports leg_pd
     geometry = PlatformGeometry() if geometry is None else geometry
@@ -101,7 +105,7 @@ def mujoco_mjcf(geometry: PlatformGeometry | None = None, config=None,
     require(friction in FRICTION_MODES, "mujoco.friction", friction,
             f"one of {FRICTION_MODES}")
     if time_step is None:
-        time_step = default_simulator_config(config).max_step_size
+        time_step = min(default_simulator_config(config).max_step_size, MAX_DEFAULT_STEP)
     require(math.isfinite(time_step) and 1e-6 <= time_step <= 1e-2, "mujoco.time_step",
             time_step, "[1e-6, 1e-2] s")
     tc = 2.0 * time_step if constraint_time_constant is None else constraint_time_constant
@@ -150,7 +154,8 @@ def mujoco_mjcf(geometry: PlatformGeometry | None = None, config=None,
             f"<joint name='leg{n}_slide' type='slide' axis='0 0 1' "
             f"range='{lo - g.home_length:.15g} {hi - g.home_length:.15g}' "
             f"armature='{cyl.reflected_mass:.15g}' damping='{damping:.15g}' "
-            f"frictionloss='{loss:.15g}'/>",
+            f"frictionloss='{loss:.15g}' solreffriction='{tc:.15g} 1' "
+            "solimpfriction='0.9999 0.9999 0.001 0.5 2'/>",
             f"<inertial pos='0 0 {-0.5 * cyl.rod_length:.15g}' mass='{rm:.15g}' diaginertia='"
             f"{_vec(_cylinder_inertia(rm, cyl.rod_radius, cyl.rod_length))}'/>",
             f"<site name='leg{n}_tip' pos='0 0 0'/>",
