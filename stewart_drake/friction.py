@@ -142,3 +142,22 @@ def CylinderFriction(config: FrictionConfig, leg_velocity_indices, num_positions
         return build_zero_force_element("cylinder_friction", num_positions, num_velocities)
     return build_leg_force_element("cylinder_friction", LuGreFriction(config), None,
                                    leg_velocity_indices, num_positions, num_velocities)
+
+
+def lugre_force_and_rate(config: FrictionConfig, z, v) -> tuple[np.ndarray, np.ndarray]:
+    """:class:`LuGreFriction`'s law evaluated on arrays (last axis: the six cylinders):
+    ``(force, dz/dt)`` for bristle deflections ``z`` and rod speeds ``v``, zero where a
+    cylinder has no dry friction. Viscous part excluded. For engines outside Drake's
+    diagram (:mod:`.mujoco_model`) and the describing function of :mod:`.hold_oscillation`.
+    """
+    fc, fs = config.coulomb_array, config.breakaway_array
+    dry = fc > 0.0
+    z, v = np.asarray(z, dtype=float), np.asarray(v, dtype=float)
+    g = fc + (fs - fc) * np.exp(-(v / config.stribeck_velocity) ** 2)
+    safe = np.where(dry, g, 1.0)
+    rate = np.minimum(config.bristle_stiffness * np.abs(v) / safe, config.max_relaxation_rate)
+    steady = np.where(v >= 0.0, g, -g) / config.bristle_stiffness
+    zdot = np.where(dry, rate * (steady - z), 0.0)
+    micro = config.bristle_damping * np.exp(-(v / config.micro_damping_velocity) ** 2)
+    force = np.where(dry, -(config.bristle_stiffness * z + micro * zdot), 0.0)
+    return force, zdot

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import require
+from .friction import lugre_force_and_rate
 from .geometry import PlatformGeometry
 from .kinematics import euler_rate_matrix, rotation_matrix, rpy_from_rotation
 from .model import leg_home_rotations
@@ -215,9 +216,6 @@ class MujocoPlatform:
         self._tip_sites = [sid(f"leg{i + 1}_tip") for i in range(6)]
         self._anchor_sites = [sid(f"top_anchor{i + 1}") for i in range(6)]
         self._R0 = leg_home_rotations(self.geometry)
-        fr = self.config.friction
-        self._fc, self._fs = fr.coulomb_array, fr.breakaway_array
-        self._has_dry = self._fc > 0.0
         self.bristles = np.zeros(6)  # LuGre deflections z (m)
 
     @property
@@ -281,17 +279,9 @@ class MujocoPlatform:
 
     # -- dynamics ---------------------------------------------------------------------
     def lugre_force_and_rate(self, z, v) -> tuple[np.ndarray, np.ndarray]:
-        """The LuGre law of :class:`~stewart_drake.friction.LuGreFriction`, vectorised over
-        the six cylinders: (axial friction force, dz/dt)."""
-        c = self.config.friction
-        gv = self._fc + (self._fs - self._fc) * np.exp(-(v / c.stribeck_velocity) ** 2)
-        safe = np.where(self._has_dry, gv, 1.0)
-        rate = np.minimum(c.bristle_stiffness * np.abs(v) / safe, c.max_relaxation_rate)
-        steady = np.where(v >= 0.0, gv, -gv) / c.bristle_stiffness
-        zdot = np.where(self._has_dry, rate * (steady - z), 0.0)
-        micro = c.bristle_damping * np.exp(-(v / c.micro_damping_velocity) ** 2)
-        force = np.where(self._has_dry, -(c.bristle_stiffness * z + micro * zdot), 0.0)
-        return force, zdot
+        """The LuGre law of :class:`~stewart_drake.friction.LuGreFriction` on the six
+        cylinders: (axial friction force, dz/dt) (friction.lugre_force_and_rate)."""
+        return lugre_force_and_rate(self.config.friction, z, v)
 
     def step(self, n: int = 1) -> None:
         mj, m, d = self._mj, self.model, self.data

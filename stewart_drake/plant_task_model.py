@@ -200,8 +200,8 @@ class PlatformNominalModel(NominalPlateModel):
     """Beyond the paper: the plate's ``M0, C0, G0`` (Eq. 1) plus the legs' and rotors'
     ``M_legs(q)`` and ``G_legs(q)`` from the plant (:class:`PlantTaskModel`).
 
-    The legs' velocity-product terms are left out: on the paper's commands they are below
-    0.05 N against the legs' 49 N of weight (tests/test_plant_task_model.py measures them).
+    The legs' velocity-product terms are left out: on the paper's four-axis command they
+    stay below 0.15 N against the legs' 49 N of weight (tests/test_plant_task_model.py).
     Each call configures a MultibodyPlant (about 0.3 ms): an option for the task-space
     controllers (``controller.nominal_model: plate_and_legs``), not the default.
     """
