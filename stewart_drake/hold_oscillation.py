@@ -124,7 +124,7 @@ def critical_mode(transition: np.ndarray, period: float = SAMPLE_PERIOD) -> Disc
 
 
 def lugre_describing_function(friction: FrictionConfig, amplitude, frequency_hz: float,
-                              cycles: int = 4, steps_per_cycle: int = 4000):
+                              cycles: int = 3, steps_per_cycle: int = 500):
     """Equivalent stiffness and damping ``(k_eq, c_eq)`` (per cylinder, last axis) of the
     LuGre force (viscous excluded) under ``x = X sin(w t)``: the first harmonic of the
     force over the last cycle, ``f_1 = -(k_eq x + c_eq xdot)``. ``amplitude``: (..., 6)."""
@@ -221,3 +221,42 @@ def analyse_hold(geometry: PlatformGeometry | None = None, plant_config=None,
             shape, freq = new_shape, m1.frequency_hz
     return HoldAnalysis(np.linalg.eigvalsh(M), stuck, faded, sliding, limit, limit_f, force,
                         (grid, radius))
+
+
+@dataclass
+class MeasuredOscillation:
+    """The oscillation in a run's logs (:func:`measure_oscillation`)."""
+
+    frequency_hz: float
+    force_rms: np.ndarray  # N per cylinder, within the band
+    length_rms: np.ndarray  # m per leg, within the band
+
+
+def measure_oscillation(logs: dict, start: float, band=(40.0, None)) -> MeasuredOscillation:
+    """Band-limited RMS of the cylinder forces and leg lengths from ``start`` on (the mean
+    and the slow drift of a hold removed by the band, default 40 Hz to Nyquist), and the
+    frequency of the forces' spectral peak (zero-padded FFT, parabolic interpolation)."""
+    t = np.asarray(logs["time"])
+    window = t >= start
+    dt = float(np.median(np.diff(t)))
+    lo, hi = band[0], (0.5 / dt if band[1] is None else band[1])
+    out = {}
+    for key in ("force", "leg_lengths"):
+        x = np.asarray(logs[key])[window]
+        x = x - x.mean(axis=0)
+        X = np.fft.rfft(x, axis=0)
+        f = np.fft.rfftfreq(len(x), dt)
+        inside = (f >= lo) & (f <= hi)
+        scale = np.where((f == 0) | (np.isclose(f, 0.5 / dt)), 1.0, 2.0)[inside, None]
+        out[key] = np.sqrt(np.sum(scale * np.abs(X[inside]) ** 2, axis=0)) / len(x)
+    x = np.asarray(logs["force"])[window]
+    x = x - x.mean(axis=0)
+    n = 16 * len(x)
+    P = (np.abs(np.fft.rfft(x * np.hanning(len(x))[:, None], n=n, axis=0)) ** 2).sum(axis=1)
+    f = np.fft.rfftfreq(n, dt)
+    inside = np.flatnonzero((f >= lo) & (f <= hi))
+    k = inside[np.argmax(P[inside])]
+    a, b, c = np.log(P[k - 1:k + 2] + 1e-300)
+    shift = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) != 0 else 0.0
+    return MeasuredOscillation(float(f[k] + shift * (f[1] - f[0])), out["force"],
+                               out["leg_lengths"])
