@@ -19,7 +19,8 @@ TO_REPORT_UNITS = np.array([1e3, 1e3, 1e3, 180 / np.pi, 180 / np.pi, 180 / np.pi
 def _per_dof(error: np.ndarray) -> dict:
     scaled = error * TO_REPORT_UNITS
     return {name: {"max": float(np.max(np.abs(scaled[:, i]))),
-                   "rms": float(np.sqrt(np.mean(scaled[:, i] ** 2)))}
+                   "rms": float(np.sqrt(np.mean(scaled[:, i] ** 2))),
+                   "mean": float(np.mean(scaled[:, i]))}
             for i, name in enumerate(DOF)}
 
 

@@ -30,7 +30,16 @@ TITLES = {"single_axis_roll": "single-axis roll (Figs. 8-10)",
           "four_axis": "four-axis (Figs. 11-13)",
           "four_axis_payload": "four-axis with an unmodelled payload (beyond the paper)",
           "four_axis_payload_integral": "the payload run, RNTC with a task-space integral "
-                                        "term (beyond the paper)"}
+                                        "term (beyond the paper)",
+          "four_axis_legs_model": "four-axis, nominal model with the legs and rotors "
+                                  "(beyond the paper)"}
+#: The heave offset table: (label, experiment, controller, nominal model of the laws).
+HEAVE_OFFSET_ROWS = (
+    ("four-axis", "four_axis", "RNTC", "plate (paper)"),
+    ("four-axis", "four_axis_legs_model", "RNTC", "plate + legs + rotors"),
+    ("four-axis", "four_axis", "NCFFC", "plate (paper)"),
+    ("four-axis", "four_axis_legs_model", "NCFFC", "plate + legs + rotors"),
+)
 #: What the simulated plant leaves out or adds compared with the hardware (SPEC 2, 3, 6).
 SIMULATION_DIFFERENCES = (
     "the simulated plant has exactly the geometry the controllers use and no amplifier or "
@@ -140,8 +149,36 @@ def build(summaries: dict, checks: dict, controller_configs: dict, settings: dic
     }
     if "four_axis" in experiments:
         data["paper_comparison"] = {"four_axis": _paper_comparison(experiments["four_axis"])}
+    data["heave_offset"] = heave_offsets(experiments)
     data["reading"] = reading(data)
     return data
+
+
+def heave_offsets(experiments: dict) -> list[dict]:
+    """HEAVE_OFFSET_ROWS with each run's mean heave error (the offset) and max errors."""
+    rows = []
+    for label, e, c, model in HEAVE_OFFSET_ROWS:
+        run = experiments.get(e, {}).get(c)
+        if run is None:
+            continue
+        z = run.get("per_dof", {}).get("z", {})
+        rows.append({"command": label, "experiment": e, "controller": c,
+                     "nominal_model": model, "heave_offset_mm": z.get("mean"),
+                     "heave_rms_mm": z.get("rms"),
+                     "max_translation_mm": run.get("max_translation_mm"),
+                     "max_rotation_deg": run.get("max_rotation_deg")})
+    return rows
+
+
+def heave_offset_table(data: dict) -> str:
+    lines = ["| command | controller | nominal model | heave offset (mm) | heave RMS (mm) "
+             "| max transl. (mm) | max rot. (deg) |",
+             "| --- | --- | --- | ---: | ---: | ---: | ---: |"]
+    for r in data.get("heave_offset", []):
+        lines.append(f"| {r['command']} | {r['controller']} | {r['nominal_model']} "
+                     f"| {_fmt(r['heave_offset_mm'])} | {_fmt(r['heave_rms_mm'])} "
+                     f"| {_fmt(r['max_translation_mm'])} | {_fmt(r['max_rotation_deg'])} |")
+    return "\n".join(lines)
 
 
 # ------------------------------------------------------------------------------------------
@@ -448,6 +485,8 @@ def markdown(data: dict) -> str:
         f"{data['settings']['jobs']} process(es).", "",
         "## Maximum tracking errors", "", results_table(data), "",
         "## Estimation and PID checks", "", _checks_table(data["checks"]), "",
+        "## Heave offset: the paper's plate-only nominal model and one with the legs "
+        "(beyond the paper)", "", heave_offset_table(data), "",
         "## Reading", "", *[f"- {s}" for s in data["reading"]], "",
         "## Controller settings", "", *[f"- {t}" for t in tuned], "",
         "## Figures", "", *[f"- [{name}]({name})" for name in data["figures"]],

@@ -5,7 +5,8 @@ four controllers, run in parallel, then the figures (Figs. 5-13), ``report.json`
 Runs: ``single_axis_roll`` (roll 5 deg / 0.5 Hz, Figs. 8-10), ``four_axis`` (Figs. 11-13)
 and, beyond the paper, ``four_axis_payload`` (the same command with a payload that only the
 plant knows), each under RNTC, NCFFC, PIDFFC and PID, plus ``EXTENSION_RUNS`` (the
-payload run under RNTC with a task-space integral term). The checks reuse them where the
+payload run under RNTC with a task-space integral term; the four-axis run under RNTC and
+NCFFC with a nominal model that includes the legs and rotors). The checks reuse them where the
 paper's command is the same: Fig. 5 (estimator) = four-axis RNTC, Fig. 6 (rate gyro) =
 single-axis-roll RNTC, Fig. 7 (PID vs PIDFFC) = single-axis-roll PID and PIDFFC.
 
@@ -38,7 +39,8 @@ from .scenarios import SCENARIO_DIR, Scenario, load_scenario
 EXPERIMENTS = ("single_axis_roll", "four_axis", "four_axis_payload")
 #: Beyond the paper: (scenario file, controller) runs that only one controller makes sense
 #: for; the scenario file sets that controller's extra gains.
-EXTENSION_RUNS = (("four_axis_payload_integral", "RNTC"),)
+EXTENSION_RUNS = (("four_axis_payload_integral", "RNTC"), ("four_axis_legs_model", "RNTC"),
+                  ("four_axis_legs_model", "NCFFC"))
 #: The run whose Meshcat animation is saved as a self-contained replay.html.
 HTML_REPLAY_RUN = ("four_axis", "RNTC")
 DEFAULT_OUT = Path("results") / "reproduce"

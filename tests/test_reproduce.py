@@ -49,6 +49,13 @@ def test_report_json_shape(reproduced):
     assert set(data["checks"]["angular_rate_check"]["error_deg_s"]["roll"]) == {"max", "rms"}
     assert data["settings"]["duration_s"]["four_axis_RNTC"] == 1.0
     assert data["all_completed"] is True and data["reading"]
+    # beyond the paper: the legs in the task-space laws' nominal model remove most of the
+    # heave offset their weight leaves under the plate-only model
+    offsets = {(r["experiment"], r["controller"]): r["heave_offset_mm"]
+               for r in data["heave_offset"]}
+    for kind in ("RNTC", "NCFFC"):
+        plate, legs = offsets[("four_axis", kind)], offsets[("four_axis_legs_model", kind)]
+        assert plate < -0.1 and abs(legs) < 0.5 * abs(plate)
 
 
 def test_figures_are_images(reproduced):
@@ -68,6 +75,7 @@ def test_report_md_has_the_table(reproduced):
             assert f"| {experiment} | {kind} | completed |" in text
     assert "| four_axis | RNTC | completed |" in text and "| < 0.4 |" in text
     assert "## Reading" in text
+    assert "| four-axis | RNTC | plate + legs + rotors |" in text
 
 
 def test_reproduce_user_error_writes_nothing(tmp_path, capsys):
