@@ -46,8 +46,6 @@ FRICTION_MODES = ("lugre", "frictionloss", "none")
 #: Largest default MuJoCo step (s): the Drake plant's default fixed step when it has one, at
 #: most this (an error-controlled Drake integrator reports a large maximum step).
 MAX_DEFAULT_STEP = 5e-4
-#: Payload cylinder radius of plant.py (a payload welded on the plate).
-_PAYLOAD_RADIUS = 0.12
 
 
 def _vec(v) -> str:
@@ -97,7 +95,7 @@ def mujoco_mjcf(geometry: PlatformGeometry | None = None, config=None,
     default two steps (the stiffest MuJoCo recommends), and ``solimp`` near 1 (stiff at any
     load): a loop stretches about 1e-9 m under the legs' static load.
     """
-    from .plant import PlantConfig, default_simulator_config  # plant imports leg_pd
+    from .plant import PAYLOAD_RADIUS, PlantConfig, default_simulator_config
     geometry = PlatformGeometry() if geometry is None else geometry
     config = PlantConfig() if config is None else config
     geometry.validate()
@@ -136,7 +134,7 @@ def mujoco_mjcf(geometry: PlatformGeometry | None = None, config=None,
         height = 2.0 * config.payload_height
         out += [f"<body name='payload' pos='0 0 {config.payload_height:.15g}'>",
                 f"<inertial pos='0 0 0' mass='{config.payload_mass:.15g}' diaginertia='"
-                f"{_vec(_cylinder_inertia(config.payload_mass, _PAYLOAD_RADIUS, height))}'/>",
+                f"{_vec(_cylinder_inertia(config.payload_mass, PAYLOAD_RADIUS, height))}'/>",
                 "</body>"]
     out.append("</body>")
     hm, rm = cyl.housing_mass, cyl.rod_mass
