@@ -38,7 +38,12 @@ import numpy as np
 from .errors import require
 from .friction import lugre_force_and_rate
 from .geometry import PlatformGeometry
-from .kinematics import euler_rate_matrix, rotation_matrix, rpy_from_rotation
+from .kinematics import (
+    euler_rate_matrix,
+    inverse_kinematics,
+    rotation_matrix,
+    rpy_from_rotation,
+)
 from .model import leg_home_rotations
 from .nominal_model import GRAVITY
 
@@ -232,6 +237,14 @@ class MujocoPlatform:
         mj, m, d, g = self._mj, self.model, self.data, self.geometry
         q = np.asarray(q, dtype=float)
         qdot = np.zeros(6) if qdot is None else np.asarray(qdot, dtype=float)
+        require(q.shape == (6,) and bool(np.all(np.isfinite(q))), "mujoco initial pose",
+                q.tolist(), "6 finite numbers [x, y, z, roll, pitch, yaw] (m, rad)")
+        require(qdot.shape == (6,) and bool(np.all(np.isfinite(qdot))),
+                "mujoco initial velocity", qdot.tolist(), "6 finite numbers (m/s, rad/s)")
+        lengths = inverse_kinematics(g, q)
+        lo, hi = g.stroke
+        require(bool(np.all((lengths >= lo) & (lengths <= hi))), "mujoco initial pose",
+                np.round(q, 6).tolist(), f"legs inside the stroke [{lo}, {hi}] m")
         mj.mj_resetData(m, d)
         R = rotation_matrix(q[3:])
         omega = euler_rate_matrix(q[3:]) @ qdot[3:]
@@ -255,6 +268,8 @@ class MujocoPlatform:
 
     def apply_forces(self, forces) -> None:
         """Cylinder forces (6, N) along each leg, base to plate positive."""
+        forces = np.asarray(forces, dtype=float)
+        require(forces.shape == (6,), "mujoco cylinder forces", forces.tolist(), "6 values (N)")
         self.data.ctrl[:] = forces
 
     def pose(self) -> np.ndarray:

@@ -15,6 +15,7 @@ from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource  # noqa: E402
 from pydrake.trajectories import PiecewisePolynomial  # noqa: E402
 
+from stewart_drake.errors import ConfigurationError  # noqa: E402
 from stewart_drake.friction import FrictionConfig, LuGreFriction  # noqa: E402
 from stewart_drake.geometry import PlatformGeometry  # noqa: E402
 from stewart_drake.leg_pd import four_axis_reference, simulate_leg_pd  # noqa: E402
@@ -98,8 +99,10 @@ def test_mjcf_carries_the_plants_bodies_rotor_damping_and_closures(geometry):
         mp.set_task_state(geometry.home_pose + offset)
         assert np.max(mp.closure_gap()) < 1e-12
         assert np.allclose(mp.pose(), geometry.home_pose + offset, atol=1e-12)
-    with pytest.raises(Exception, match="mujoco.friction"):
+    with pytest.raises(ConfigurationError, match="mujoco.friction"):
         mujoco_mjcf(geometry, config, friction="coulomb")
+    with pytest.raises(ConfigurationError, match="stroke"):
+        mp.set_task_state(geometry.home_pose + [0, 0, 0.2, 0, 0, 0])
 
 
 def test_mujoco_lugre_is_the_friction_modules_law(geometry):
