@@ -136,12 +136,10 @@ def test_analysis_predicts_friction_off_unstable_and_small_kd_quiet(analysis):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="issue 7 item 5: the present default (semi-explicit Euler at 0.5 ms, "
-                          "the LuGre bristles stepped explicitly at lambda h = 1) halves the "
-                          "hold oscillation (force RMS 144 N against 275 N); the default "
-                          "integrator must change (plant7) - remove this mark when it passes",
-                   strict=False)
 def test_default_integrator_keeps_the_hold_oscillation_of_a_fine_reference(reference_hold):
+    """The default (semi-explicit Euler at 0.3 ms, issue 7: the bristles stepped at
+    lambda h = 0.6) keeps the PIDFFC hold oscillation of the fine reference within 20 %
+    (at 0.5 ms, lambda h = 1, it halved it)."""
     default = hold()
     ratio = np.mean(default.force_rms) / np.mean(reference_hold.force_rms)
     assert ratio == pytest.approx(1.0, abs=0.2)
