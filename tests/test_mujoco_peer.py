@@ -154,7 +154,9 @@ def test_open_loop_force_pulse_agrees(geometry):
     values = np.stack([f0, f0 + pulse, f0, f0], axis=1)
     t, drake = drake_under_forces(geometry, config, breaks, values, 0.3, q0)
     tm, mujoco = mujoco_under_forces(mp, breaks, values, 0.3, q0)
-    error = drake - at_times(t, tm, mujoco)
+    # Compared at the times both engines sample (the MuJoCo step is the Drake default's).
+    common = np.abs(t / mp.time_step - np.round(t / mp.time_step)) < 1e-6
+    error = drake[common] - at_times(t[common], tm, mujoco)
     assert np.max(np.abs(error[:, :3])) < 0.05e-3
     assert np.max(np.abs(error[:, 3:])) < np.radians(0.05)
     assert np.max(np.abs(drake[:, :3] - q0[:3])) > 2e-3  # it moved millimetres
@@ -195,6 +197,8 @@ def test_stick_slip_breakaway_agrees(geometry):
     values = f0[:, None] + rate * breaks[None, :] * np.ones((6, 1))
     t, drake = drake_under_forces(geometry, config, breaks, values, duration, q0)
     tm, mujoco = mujoco_under_forces(mp, breaks, values, duration, q0)
+    common = np.abs(t / mp.time_step - np.round(t / mp.time_step)) < 1e-6  # both sample
+    t, drake = t[common], drake[common]
     mujoco = at_times(t, tm, mujoco)
     t_drake, t_mujoco = breakaway(t, drake[:, 2]), breakaway(t, mujoco[:, 2])
     # it stuck first: presliding only until well into the ramp
