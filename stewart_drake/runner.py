@@ -3,14 +3,16 @@ results even when the run fails midway.
 
 ``run_scenario(scenario, out_dir)`` writes, atomically (a temporary folder renamed into
 place), ``logs.npz`` (every logged signal, aligned in time), ``summary.json`` (metrics,
-run status, wall time) and ``scenario.yaml`` (the scenario as run).
+run status, wall time) and ``scenario.yaml`` (the scenario as run). It only writes into an
+empty folder or one holding earlier results, locks it while it runs, and an interrupted
+run (Ctrl-C or SIGTERM) keeps the results it replaces in ``<out>/previous/`` (see
+:mod:`.results`).
 """
 
+import contextlib
 import json
 import math
-import os
 import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,9 +22,10 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from .closed_loop import ClosedLoop, build_closed_loop
-from .errors import ConfigurationError, require
 from .metrics import summarize
+from .results import check_results_folder, folder_lock, publish, staging_folder
 from .scenarios import Scenario, dump_scenario
+from .stopping import signals_deferred
 from .visualization import finish_recording, start_meshcat, start_recording
 
 #: The run is stopped as diverged past these tracking errors (m, rad) or on a NaN.
@@ -96,8 +99,14 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
     records it and writes ``replay.html`` into ``out_dir``.
     """
     html_replay = scenario.logging.save_html_replay if html_replay is None else html_replay
-    if out_dir is not None:
-        check_output_dir(out_dir)
+    with contextlib.ExitStack() as stack:
+        if out_dir is not None:
+            check_output_dir(out_dir)
+            stack.enter_context(folder_lock(out_dir))
+        return _run(scenario, out_dir, meshcat, progress, html_replay, controller)
+
+
+def _run(scenario, out_dir, meshcat, progress, html_replay, controller) -> RunResult:
     live = meshcat is not None
     if html_replay and not live:
         scenario.validate()  # a bad scenario starts no server
@@ -121,72 +130,56 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
             simulator.AdvanceTo(t)
             if progress is not None:
                 progress(t, scenario.duration)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # SIGINT, or SIGTERM under stopping.sigterm_interrupts
         status, message = "interrupted", f"interrupted at t = {context.get_time():.4g} s"
-    except Exception as error:  # noqa: BLE001 - whatever stops the run, keep its logs
+    except (Exception, SystemExit) as error:  # noqa: BLE001 - whatever stops it, keep its logs
+        # (pydrake reports some failures by raising SystemExit)
         text = " ".join(str(error).split())
         status = "diverged" if tripped or "NaN" in text else "failed"
         message = (f"diverged at t = {context.get_time():.4g} s: {tripped[0]}" if tripped
                    else f"{type(error).__name__} at t = {context.get_time():.4g} s: {text}")
-    wall = time.perf_counter() - start
-    logs = loop.logs(context)
-    summary = summarize(logs, loop.trajectory, scenario.geometry,
-                        scenario.logging.metrics_start)
-    summary.update(status=status, message=message, controller=loop.controller.get_name(),
-                   custom_controller=controller is not None,
-                   scenario=scenario.name, simulated_time_s=float(context.get_time()),
-                   wall_time_s=wall,
-                   realtime_factor=float(context.get_time() / wall) if wall > 0 else math.nan)
-    result = RunResult(scenario, status, message, logs, summary, wall, context.get_time(),
-                       loop=loop)
-    replay = finish_recording(loop.visualizer, meshcat) if html_replay else None
-    if out_dir is not None:
-        result.out_dir = save_results(result, out_dir, replay)
+    with signals_deferred():  # a second Ctrl-C waits until the results are saved
+        wall = time.perf_counter() - start
+        logs = loop.logs(context)
+        summary = summarize(logs, loop.trajectory, scenario.geometry,
+                            scenario.logging.metrics_start)
+        summary.update(status=status, message=message, controller=loop.controller.get_name(),
+                       custom_controller=controller is not None,
+                       scenario=scenario.name, simulated_time_s=float(context.get_time()),
+                       wall_time_s=wall, realtime_factor=float(context.get_time() / wall)
+                       if wall > 0 else math.nan)
+        result = RunResult(scenario, status, message, logs, summary, wall,
+                           context.get_time(), loop=loop)
+        replay = finish_recording(loop.visualizer, meshcat) if html_replay else None
+        if out_dir is not None:
+            result.out_dir = save_results(result, out_dir, replay)
     return result
 
 
 def check_output_dir(out_dir) -> Path:
-    """Refuse, before any simulation, an output path that is a file or cannot be created."""
-    out_dir = Path(out_dir)
-    require(not out_dir.exists() or out_dir.is_dir(), "--out", str(out_dir),
-            "a folder (this path is a file)")
-    try:
-        out_dir.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise ConfigurationError(f"--out = {str(out_dir)!r} is invalid: {error.strerror}") \
-            from None
-    require(os.access(out_dir.parent, os.W_OK), "--out", str(out_dir),
-            "a folder in a writable place")
-    return out_dir
+    """Refuse, before any simulation, an output path that is a file, lies under a file,
+    cannot be created or holds files that no run wrote (:func:`.results.check_results_folder`)."""
+    return check_results_folder(out_dir)
 
 
 def save_results(result: RunResult, out_dir, replay_html: str | None = None) -> Path:
     """Write ``logs.npz``, ``summary.json``, ``scenario.yaml`` (and ``replay.html``) into
     ``out_dir``: everything is written into a temporary folder beside it that then takes
     its name, so a reader sees the old results or the complete new ones, never a part (the
-    old folder is moved aside first and put back if the move fails)."""
+    old folder is moved aside first and put back if the move fails; an interrupted run
+    keeps it as ``previous/``, see :func:`.results.publish`)."""
     out_dir = check_output_dir(out_dir)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    tmp.chmod(0o755)  # mkdtemp makes it private; results are for everyone to read
-    try:
-        np.savez_compressed(tmp / "logs.npz", **result.logs)
-        (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
-        (tmp / "scenario.yaml").write_text(dump_scenario(result.scenario))
-        if replay_html is not None:
-            (tmp / "replay.html").write_text(replay_html)
-        old = None
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
-            os.replace(out_dir, old)
+    with folder_lock(out_dir):
+        tmp = staging_folder(out_dir)
         try:
-            os.replace(tmp, out_dir)
-        except BaseException:
-            if old is not None:  # put the previous results back
-                os.replace(old, out_dir)
-            raise
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+            np.savez_compressed(tmp / "logs.npz", **result.logs)
+            (tmp / "scenario.yaml").write_text(dump_scenario(result.scenario))
+            if replay_html is not None:
+                (tmp / "replay.html").write_text(replay_html)
+            files = sorted({p.name for p in tmp.iterdir()} | {"summary.json"})
+            (tmp / "summary.json").write_text(
+                json.dumps(dict(result.summary, files=files), indent=2) + "\n")
+            publish(tmp, out_dir, interrupted=result.status == "interrupted")
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)  # gone once published
     return out_dir

@@ -85,8 +85,7 @@ def hidden_entries(folder: Path) -> list[str]:
 @pytest.fixture
 def old_run(tmp_path) -> Path:
     """A results folder from an earlier run, with a file the new run does not write."""
-    out = save_results(fake_result(1.0), tmp_path / "run")
-    (out / "notes.txt").write_text("old")
+    out = save_results(fake_result(1.0), tmp_path / "run", replay_html="<html>old</html>")
     return out
 
 
@@ -99,7 +98,7 @@ def test_save_results_replaces_the_old_folder(old_run, monkeypatch):
             seen.append(sorted(p.name for p in Path(src).iterdir()))
         real_replace(src, dst)
 
-    monkeypatch.setattr(runner_module.os, "replace", spy)
+    monkeypatch.setattr(os, "replace", spy)
     assert save_results(fake_result(2.0), old_run) == old_run
     # The new folder was complete before it took the name.
     assert seen == [["logs.npz", "scenario.yaml", "summary.json"]]
@@ -132,7 +131,7 @@ def _fail_moving_into_place(monkeypatch):
         if Path(dst).name == "run" and ".old-" not in Path(src).name:
             raise OSError("rename refused")
         real_replace(src, dst)
-    monkeypatch.setattr(runner_module.os, "replace", broken)
+    monkeypatch.setattr(os, "replace", broken)
 
 
 @pytest.mark.parametrize("break_it", [_fail_writing, _fail_moving_into_place],
