@@ -2,7 +2,9 @@
 
 Exit codes: 0 done; 1 a run failed or diverged (its results are still written) or the
 diagram could not be rendered; 2 a user's error (bad scenario, option or file), reported on
-one line ``stewart-drake: error: ...`` before anything is written.
+one line ``stewart-drake: error: ...`` before anything is written; 130 interrupted (Ctrl-C
+or SIGTERM: the partial results are saved with status ``interrupted``, the ones they
+replace kept in ``<out>/previous/``).
 """
 
 import argparse
@@ -18,7 +20,7 @@ from .errors import ConfigurationError
 from .gains import CONTROLLER_KINDS
 
 PROG = "stewart-drake"
-USER_ERROR, RUN_FAILED = 2, 1
+USER_ERROR, RUN_FAILED, INTERRUPTED = 2, 1, 130
 #: In a source checkout, the repository's diagrams/ folder; otherwise the current folder.
 _REPO_DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 DIAGRAM_OUT = (_REPO_DIAGRAMS if _REPO_DIAGRAMS.is_dir() else Path.cwd()) / "closed_loop.svg"
@@ -155,8 +157,14 @@ def cmd_simulate(args) -> int:
         if scenario.simulator.target_realtime_rate <= 0:
             scenario.simulator.target_realtime_rate = 1.0  # watchable
     bar = ProgressBar(scenario.duration, f"{scenario.name} {scenario.controller.kind}")
+    started = []
+
+    def progress(t, total):  # the first update says, even in a log, that it is running
+        bar.update(t, count=f"{t:.1f}/{total:g} s", note="" if started else "running")
+        started.append(t)
+
     result = run_scenario(scenario, out, meshcat=meshcat, html_replay=args.html or None,
-                          progress=lambda t, total: bar.update(t, count=f"{t:.1f}/{total:g} s"))
+                          progress=progress)
     bar.close()
     s = result.summary
     print(f"{scenario.name} / {scenario.controller.kind}: {result.status} after "
@@ -166,6 +174,11 @@ def cmd_simulate(args) -> int:
         print(f"  {result.message}")
     print(_error_table(s))
     print(f"results: {result.out_dir}")
+    if result.status == "interrupted":
+        kept = " (the results it replaced: previous/)" if (
+            result.out_dir / "previous").is_dir() else ""
+        sys.stderr.write(f"{PROG}: interrupted: partial run saved in {result.out_dir}{kept}\n")
+        return INTERRUPTED
     if meshcat is not None and sys.stdin.isatty():
         input(f"Meshcat is still serving at {meshcat.web_url()}; press Enter to quit. ")
     return 0 if result.ok else RUN_FAILED
@@ -183,10 +196,12 @@ def cmd_reproduce(args) -> int:
             f" ({wall:.1f} s)" if isinstance(wall, float) else "")
         bar.update(n, note=note, count=f"{n}/{total}")
 
-    result = reproduce(args.out, jobs=args.jobs, duration=args.duration,
-                       metrics_start=args.metrics_start, html_replay=not args.no_html,
-                       on_run_done=done)
-    bar.close()
+    try:
+        result = reproduce(args.out, jobs=args.jobs, duration=args.duration,
+                           metrics_start=args.metrics_start, html_replay=not args.no_html,
+                           on_run_done=done)
+    finally:
+        bar.close()
     from .report import results_table
     print(results_table(result.report))
     print(f"report: {result.out_dir / 'report.md'} ({len(result.figures)} figures, "
@@ -289,17 +304,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from .stopping import sigterm_interrupts
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        with sigterm_interrupts():  # SIGTERM stops a run as Ctrl-C does
+            return args.func(args)
     except (ConfigurationError, OSError, yaml.YAMLError) as error:
         message = " ".join(str(error).split())
         sys.stderr.write(f"{PROG}: error: {message}\n")
         return USER_ERROR
-    except KeyboardInterrupt:
-        sys.stderr.write(f"{PROG}: interrupted\n")
-        return 130
+    except KeyboardInterrupt as error:
+        detail = str(error) if type(error) is not KeyboardInterrupt else ""
+        sys.stderr.write(f"{PROG}: interrupted" + (f": {detail}" if detail else "") + "\n")
+        return INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -9,16 +9,24 @@ payload run under RNTC with a task-space integral term). The checks reuse them w
 paper's command is the same: Fig. 5 (estimator) = four-axis RNTC, Fig. 6 (rate gyro) =
 single-axis-roll RNTC, Fig. 7 (PID vs PIDFFC) = single-axis-roll PID and PIDFFC.
 
-Everything is validated before anything is written; each run is saved atomically into
-``<out>/runs/<experiment>_<controller>/`` (runner.save_results) and a failed or diverged run
-still leaves its logs and its status.
+Everything is validated before anything is written. The job runs in a temporary folder
+beside ``<out>`` (each run saved into ``runs/<experiment>_<controller>/``; a failed or
+diverged run still leaves its logs and its status), which takes ``<out>``'s name once the
+report is written: ``<out>`` holds one job's runs and the report of exactly those runs.
+Stopped (Ctrl-C or SIGTERM), the job stops its worker processes (each saves its run as
+``interrupted``), reports the runs it made, marked ``interrupted``, and keeps the results
+it replaces in ``<out>/previous/`` (see :mod:`.results`).
 """
 
 import copy
+import dataclasses
 import json
 import multiprocessing
 import os
-import tempfile
+import queue
+import shutil
+import signal
+import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -32,8 +40,10 @@ from .errors import require
 from .gains import CONTROLLER_KINDS
 from .kinematics import body_angular_velocity, inverse_kinematics
 from .metrics import tracking_error
+from .results import folder_lock, publish, staging_folder, write_atomically
 from .runner import check_output_dir, run_scenario
 from .scenarios import SCENARIO_DIR, Scenario, load_scenario
+from .stopping import raise_interrupt, signals_deferred
 
 EXPERIMENTS = ("single_axis_roll", "four_axis", "four_axis_payload")
 #: Beyond the paper: (scenario file, controller) runs that only one controller makes sense
@@ -42,6 +52,8 @@ EXTENSION_RUNS = (("four_axis_payload_integral", "RNTC"),)
 #: The run whose Meshcat animation is saved as a self-contained replay.html.
 HTML_REPLAY_RUN = ("four_axis", "RNTC")
 DEFAULT_OUT = Path("results") / "reproduce"
+#: After a stop, how long (s) the workers get to save their partial runs before SIGKILL.
+STOP_GRACE = 60.0
 
 
 def apply_overrides(scenario: Scenario, controller: str | None = None,
@@ -106,9 +118,19 @@ class Reproduction:
     wall_time: float
     failed: list = field(default_factory=list)
 
+    interrupted: bool = False
+
     @property
     def ok(self) -> bool:
-        return not self.failed
+        return not self.failed and not self.interrupted
+
+
+class Interrupted(KeyboardInterrupt):
+    """The main job was stopped; ``reproduction`` is what it saved (its runs so far)."""
+
+    def __init__(self, message: str, reproduction: "Reproduction | None" = None):
+        super().__init__(message)
+        self.reproduction = reproduction
 
 
 def plan(duration: float | None = None, metrics_start: float | None = None,
@@ -134,41 +156,161 @@ def run_one(spec: RunSpec, runs_dir) -> RunOutcome:
                       str(result.out_dir))
 
 
-def _run_one_packed(args) -> RunOutcome:
-    return run_one(*args)
+def _interrupted_outcome(spec: RunSpec, runs_dir) -> RunOutcome:
+    """What a stopped worker left on disk for ``spec`` (status ``interrupted``)."""
+    out_dir = Path(runs_dir) / spec.key
+    try:
+        summary = json.loads((out_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        return RunOutcome(spec, "interrupted", "stopped before it saved anything",
+                          {"status": "interrupted"}, {})
+    return RunOutcome(spec, summary.get("status", "interrupted"), summary.get("message", ""),
+                      summary, {}, str(out_dir))
+
+
+def _load_logs(outcome: RunOutcome) -> RunOutcome:
+    path = Path(outcome.out_dir) / "logs.npz" if outcome.out_dir else None
+    if not outcome.logs and path is not None and path.is_file():
+        with np.load(path) as data:
+            outcome.logs = {k: data[k] for k in data.files}
+    return outcome
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """In a worker: stop like SIGTERM if the parent dies (never an orphan writing on)."""
+    while os.getppid() == parent_pid:
+        time.sleep(0.5)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _stop_once(signum, frame):
+    """A worker's SIGTERM: stop the run once (the group's SIGTERM and the parent's may
+    both arrive); later ones are ignored while the partial run is saved."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise_interrupt(signum, frame)
+
+
+def _worker(tasks, results, parent_pid: int) -> None:
+    """A worker process: runs specs from ``tasks`` until the sentinel None. The parent
+    decides when to stop (the terminal's SIGINT reaches every process of the group: the
+    workers ignore it); SIGTERM, from the parent or the watchdog, interrupts the run,
+    which is saved as ``interrupted``, and the worker exits."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop_once)
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    try:
+        while (item := tasks.get()) is not None:
+            spec, runs_dir = item
+            results.put(("started", spec.key))
+            outcome = run_one(spec, runs_dir)
+            results.put(("done", dataclasses.replace(outcome, logs={})))  # logs: on disk
+            if outcome.status == "interrupted":
+                return
+    except KeyboardInterrupt:
+        return
 
 
 def run_all(specs: list[RunSpec], runs_dir, jobs: int, on_run_done=None) -> list[RunOutcome]:
     """Run ``specs`` on ``jobs`` processes (each builds its own diagram; ``spawn``, so no
-    Drake state is forked). ``on_run_done(done, total, outcome)`` after each run."""
-    work = [(spec, str(runs_dir)) for spec in specs]
-    outcomes = []
+    Drake state is forked). ``on_run_done(done, total, outcome)`` after each run.
+
+    On KeyboardInterrupt (Ctrl-C, SIGTERM) the workers are stopped (SIGTERM: each saves
+    its run as ``interrupted``; SIGKILL after ``STOP_GRACE``) and :class:`Interrupted` is
+    raised with the outcomes of the runs made so far in ``error.outcomes``.
+    """
+    by_key = {spec.key: spec for spec in specs}
+    outcomes, started = {}, []
 
     def record(outcome):
-        outcomes.append(outcome)
+        outcomes[outcome.spec.key] = _load_logs(outcome)
         if on_run_done is not None:
             on_run_done(len(outcomes), len(specs), outcome)
 
+    def stopped(message):
+        for key in started:
+            if key not in outcomes:
+                outcomes[key] = _load_logs(_interrupted_outcome(by_key[key], runs_dir))
+        error = Interrupted(message)
+        error.outcomes = list(outcomes.values())
+        return error
+
     if jobs <= 1:
-        for item in work:
-            record(_run_one_packed(item))
-    else:
-        with multiprocessing.get_context("spawn").Pool(jobs) as pool:
-            for outcome in pool.imap_unordered(_run_one_packed, work):
-                record(outcome)
-    return outcomes
+        for spec in specs:
+            started.append(spec.key)
+            try:
+                outcome = run_one(spec, runs_dir)
+            except KeyboardInterrupt:
+                raise stopped(f"stopped during {spec.key}") from None
+            record(outcome)
+            if outcome.status == "interrupted":
+                raise stopped(f"stopped during {spec.key}")
+        return list(outcomes.values())
 
+    ctx = multiprocessing.get_context("spawn")
+    tasks, results = ctx.Queue(), ctx.Queue()
+    for spec in specs:
+        tasks.put((spec, str(runs_dir)))
+    for _ in range(jobs):
+        tasks.put(None)
+    workers = [ctx.Process(target=_worker, args=(tasks, results, os.getpid()), daemon=True)
+               for _ in range(jobs)]
 
-def _write_atomically(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    def handle(message):
+        kind, value = message
+        if kind == "started":
+            started.append(value)
+        else:
+            record(value)
+
     try:
-        os.fchmod(fd, 0o644)  # mkstemp makes it private; a report is for everyone to read
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        for w in workers:
+            w.start()
+        while len(outcomes) < len(specs):
+            try:
+                handle(results.get(timeout=0.5))
+            except queue.Empty:
+                if not any(w.is_alive() for w in workers):
+                    break  # a worker died without reporting: its runs are listed as failed
+        for key in started:
+            if key not in outcomes:
+                record(RunOutcome(by_key[key], "failed", "its worker process died",
+                                  {"status": "failed"}, {}))
+        return [outcomes[spec.key] for spec in specs if spec.key in outcomes]
+    except KeyboardInterrupt:
+        with signals_deferred(discard=True):  # already stopping: more Ctrl-C change nothing
+            _stop_workers(workers, results, handle)
+            raise stopped("stopped by a signal") from None
+    finally:
+        for w in workers:
+            if w.is_alive():
+                w.kill()
+            w.join(timeout=5)
+        for q in (tasks, results):
+            q.cancel_join_thread()
+            q.close()
+
+
+def _stop_workers(workers, results, handle) -> None:
+    """SIGTERM each worker, keep reading their messages (so none blocks on a full pipe)
+    until they exit, SIGKILL those still alive after STOP_GRACE."""
+    for w in workers:
+        if w.is_alive():
+            w.terminate()
+    deadline = time.monotonic() + STOP_GRACE
+    while any(w.is_alive() for w in workers) and time.monotonic() < deadline:
+        try:
+            handle(results.get(timeout=0.2))
+        except queue.Empty:
+            pass
+    for w in workers:
+        if w.is_alive():
+            w.kill()
+        w.join(timeout=5)
+    while True:
+        try:
+            handle(results.get(timeout=0.1))
+        except (queue.Empty, OSError, EOFError):
+            return
 
 
 def _window(logs: dict, scenario: Scenario) -> np.ndarray:
@@ -274,22 +416,63 @@ def reproduce(out_dir=DEFAULT_OUT, jobs: int | None = None, duration: float | No
               metrics_start: float | None = None, html_replay: bool = True,
               on_run_done=None) -> Reproduction:
     """Run the main job into ``out_dir`` (see the module docstring). Raises
-    ConfigurationError before writing anything if an override is invalid."""
+    ConfigurationError before writing anything if an override or ``out_dir`` is invalid,
+    and :class:`Interrupted` (a KeyboardInterrupt) once the partial job is saved."""
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
     require(isinstance(jobs, int) and jobs >= 1, "--jobs", jobs, "an integer >= 1")
     specs = plan(duration, metrics_start, html_replay)
     scenarios = {spec.key: spec.scenario() for spec in specs}  # validate every run first
     out_dir = check_output_dir(out_dir)
-    out_dir.mkdir(exist_ok=True)
+    with folder_lock(out_dir):
+        staged = staging_folder(out_dir)
+        try:
+            return _reproduce_into(staged, out_dir, specs, scenarios, jobs, on_run_done)
+        finally:
+            shutil.rmtree(staged, ignore_errors=True)  # gone once published
+
+
+def _reproduce_into(staged: Path, out_dir: Path, specs, scenarios, jobs: int,
+                    on_run_done) -> Reproduction:
     start = time.perf_counter()
-    results = run_all(specs, out_dir / "runs", min(jobs, len(specs)), on_run_done)
-    wall = time.perf_counter() - start
-    outcomes = {(r.spec.experiment, r.spec.controller): r for r in results}
+    stop = None
+    try:
+        results = run_all(specs, staged / "runs", min(jobs, len(specs)), on_run_done)
+    except Interrupted as error:
+        stop, results = error, error.outcomes
+    with signals_deferred(discard=stop is not None):  # the report and the move, whole
+        wall = time.perf_counter() - start
+        outcomes = {(r.spec.experiment, r.spec.controller): r for r in results}
+        data, drawn = _write_report(staged, outcomes, scenarios, jobs, wall, stop)
+        publish(staged, out_dir, interrupted=stop is not None)
+    for r in results:  # where the runs are now
+        if r.out_dir:
+            r.out_dir = str(out_dir / "runs" / Path(r.out_dir).name)
+    failed = [f"{r.spec.key}: {r.status} ({r.message})" for r in results
+              if not r.ok and r.status != "interrupted"]
+    done = Reproduction(out_dir, outcomes, [out_dir / p.name for p in drawn], data, wall,
+                        failed, interrupted=stop is not None)
+    if stop is not None:
+        kept = " (the results it replaced: previous/)" if (out_dir / "previous").is_dir() \
+            else ""
+        saved = sum(1 for r in results if r.out_dir)
+        raise Interrupted(f"{saved} of {len(specs)} runs saved in {out_dir} (the report, "
+                          f"marked interrupted, lists the {len(results)} started){kept}", done)
+    return done
+
+
+def _write_report(out_dir: Path, outcomes: dict, scenarios: dict, jobs: int, wall: float,
+                  stop: "Interrupted | None"):
+    """Figures, report.json and report.md of the runs in ``outcomes`` (only those)."""
     drawn = draw_figures(outcomes, scenarios, out_dir)
-    settings = {"duration_s": {k: s.duration for k, s in scenarios.items()},
-                "metrics_start_s": {k: s.logging.metrics_start for k, s in scenarios.items()},
+    made = {r.spec.key for r in outcomes.values()}
+    settings = {"duration_s": {k: s.duration for k, s in scenarios.items() if k in made},
+                "metrics_start_s": {k: s.logging.metrics_start for k, s in scenarios.items()
+                                    if k in made},
                 "jobs": jobs, "runs_wall_time_s": wall,
                 "payload_mass_kg": scenarios["four_axis_payload_RNTC"].plant.payload_mass}
+    if not settings["duration_s"]:  # stopped before any run: the planned settings
+        settings["duration_s"] = {k: s.duration for k, s in scenarios.items()}
+        settings["metrics_start_s"] = {k: s.logging.metrics_start for k, s in scenarios.items()}
     summaries = {}
     order = EXPERIMENTS + tuple(e for e, _ in EXTENSION_RUNS)
     for (e, c), outcome in sorted(outcomes.items(), key=lambda item: (
@@ -303,7 +486,14 @@ def reproduce(out_dir=DEFAULT_OUT, jobs: int | None = None, duration: float | No
                         [p.name for p in drawn])
     if (out_dir / "runs" / "four_axis_RNTC" / "replay.html").is_file():
         data["html_replay"] = "runs/four_axis_RNTC/replay.html"
-    _write_atomically(out_dir / "report.json", json.dumps(data, indent=2, default=float) + "\n")
-    _write_atomically(out_dir / "report.md", report.markdown(data))
-    failed = [f"{r.spec.key}: {r.status} ({r.message})" for r in results if not r.ok]
-    return Reproduction(out_dir, outcomes, drawn, data, wall, failed)
+    data["status"] = "interrupted" if stop is not None else "completed"
+    text = report.markdown(data)
+    if stop is not None:
+        planned = len(scenarios)
+        data["interrupted"] = (f"the job was stopped ({stop}): {len(outcomes)} of {planned} "
+                               "runs were started; this report describes only those")
+        text = f"**Interrupted**: {data['interrupted']}.\n\n" + text
+    data["files"] = sorted(["report.json", "report.md"] + [p.name for p in drawn])
+    write_atomically(out_dir / "report.json", json.dumps(data, indent=2, default=float) + "\n")
+    write_atomically(out_dir / "report.md", text)
+    return data, drawn
