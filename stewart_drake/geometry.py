@@ -17,6 +17,9 @@ import numpy as np
 
 from .errors import require
 
+#: Largest condition number of J at the home pose a geometry may have (the paper's: 16).
+MAX_HOME_CONDITION = 1e3
+
 
 @dataclass
 class CylinderParameters:
@@ -119,6 +122,24 @@ class PlatformGeometry:
         offset = float(np.max(np.linalg.norm(self._horizontal_offsets(), axis=1)))
         require(offset < self.home_length, "geometry.home_length", self.home_length,
                 f"> the horizontal leg offset {offset:.4f} m of this layout")
+        self._check_home_pose()
+
+    def _check_home_pose(self) -> None:
+        """The home pose must be well-conditioned (before any model is built): legs not
+        vertical, and the Jacobian at home far from singular (Sec. 2)."""
+        from .kinematics import jacobian  # kinematics imports this module
+        layout = ("geometry (base_radius, top_radius, base_pair_half_angle_deg, "
+                  "top_pair_half_angle_deg)")
+        values = [self.base_radius, self.top_radius, self.base_pair_half_angle_deg,
+                  self.top_pair_half_angle_deg]
+        offset = float(np.min(np.linalg.norm(self._horizontal_offsets(), axis=1)))
+        require(offset > 1e-3 * self.home_length, layout, values,
+                "a layout whose legs lean at home (here a leg is vertical: the plate could "
+                "not be held sideways)")
+        condition = float(np.linalg.cond(jacobian(self, self.home_pose)))
+        require(condition <= MAX_HOME_CONDITION, layout, values,
+                f"a layout whose Jacobian at home is well-conditioned (condition number "
+                f"{condition:.3g} > {MAX_HOME_CONDITION:g}: singular at home)")
 
     # -- attachment points ------------------------------------------------------------
     def _angles(self) -> tuple[np.ndarray, np.ndarray]:

@@ -4,7 +4,8 @@ Task coordinates (SPEC section 1): ``q = [x, y, z, roll, pitch, yaw]``, translat
 origin in L, then ``R_LU = Rz(yaw) Ry(pitch) Rx(roll)`` (Drake's ``RollPitchYaw``).
 ``qdot`` holds Euler-angle rates; ``omega_L = E(eta) eta_dot``.
 
-Every function here accepts a single pose ``(6,)`` or a batch ``(N, 6)``.
+Every function here accepts a single pose ``(6,)`` or a batch ``(N, 6)``; a wrong shape, a
+non-numeric array or a non-finite tolerance raises ``ValueError`` naming the argument.
 """
 
 from __future__ import annotations
@@ -27,9 +28,31 @@ SINGULAR_HADAMARD = 1e-9
 LARGE_STEP = 0.05
 
 
+def _array(value, name: str, size: int, single: bool = False) -> np.ndarray:
+    """``value`` as floats of shape (size,) (or (..., size) unless ``single``), else a
+    ValueError naming the argument."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
+    if (array.shape != (size,)) if single else (array.ndim < 1 or array.shape[-1] != size):
+        wanted = f"({size},)" if single else f"({size},) or (N, {size})"
+        raise ValueError(f"{name} must have shape {wanted}, got {array.shape}")
+    return array
+
+
+def _check_solver_settings(tol, max_iterations) -> None:
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) \
+            or not math.isfinite(tol) or tol <= 0:
+        raise ValueError(f"tol must be a finite number > 0 (m), got {tol!r}")
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) \
+            or max_iterations < 0:
+        raise ValueError(f"max_iterations must be an integer >= 0, got {max_iterations!r}")
+
+
 def rotation_matrix(eta) -> np.ndarray:
     """R_LU = Rz(gamma) Ry(beta) Rx(alpha) for ``eta = [alpha, beta, gamma]``; batched."""
-    eta = np.asarray(eta, dtype=float)
+    eta = _array(eta, "eta", 3)
     ca, cb, cg = np.cos(eta[..., 0]), np.cos(eta[..., 1]), np.cos(eta[..., 2])
     sa, sb, sg = np.sin(eta[..., 0]), np.sin(eta[..., 1]), np.sin(eta[..., 2])
     R = np.empty(eta.shape[:-1] + (3, 3))
@@ -47,7 +70,7 @@ def rotation_matrix(eta) -> np.ndarray:
 
 def euler_rate_matrix(eta) -> np.ndarray:
     """E(eta) with ``omega_L = E eta_dot`` (SPEC section 1); batched."""
-    eta = np.asarray(eta, dtype=float)
+    eta = _array(eta, "eta", 3)
     cb, cg = np.cos(eta[..., 1]), np.cos(eta[..., 2])
     sb, sg = np.sin(eta[..., 1]), np.sin(eta[..., 2])
     E = np.zeros(eta.shape[:-1] + (3, 3))
@@ -62,7 +85,7 @@ def euler_rate_matrix(eta) -> np.ndarray:
 
 def leg_vectors(geometry: PlatformGeometry, q) -> np.ndarray:
     """d_i = p + R b_i - a_i in L, shape (..., 6, 3)."""
-    q = np.asarray(q, dtype=float)
+    q = _array(q, "q", 6)
     Rb = geometry.top_points @ np.swapaxes(rotation_matrix(q[..., 3:6]), -1, -2)
     return q[..., None, 0:3] + Rb - geometry.base_points
 
@@ -78,7 +101,7 @@ def jacobian(geometry: PlatformGeometry, q) -> np.ndarray:
 
     Row i is ``[n_i^T, ((R b_i) x n_i)^T E(eta)]`` (SPEC section 1).
     """
-    q = np.asarray(q, dtype=float)
+    q = _array(q, "q", 6)
     Rb = geometry.top_points @ np.swapaxes(rotation_matrix(q[..., 3:6]), -1, -2)
     d = q[..., None, 0:3] + Rb - geometry.base_points
     n = d / np.sqrt((d * d).sum(axis=-1))[..., None]
@@ -93,14 +116,16 @@ def jacobian(geometry: PlatformGeometry, q) -> np.ndarray:
 def body_angular_velocity(eta, eta_dot) -> np.ndarray:
     """omega_U = R_LU^T E(eta) eta_dot, what a rate gyro on the plate reads (SPEC 1);
     batched over leading dimensions."""
-    eta = np.asarray(eta, dtype=float)
+    eta = _array(eta, "eta", 3)
+    eta_dot = _array(eta_dot, "eta_dot", 3)
     return np.einsum("...ji,...jk,...k->...i", rotation_matrix(eta), euler_rate_matrix(eta),
-                     np.asarray(eta_dot, dtype=float))
+                     eta_dot)
 
 
 def euler_rates_from_angular_velocity(eta, omega_L) -> np.ndarray:
     """eta_dot = E(eta)^-1 omega_L (SPEC section 1) in closed form, for one pose; singular
     only at pitch = +/-90 deg."""
+    eta, omega_L = _array(eta, "eta", 3, single=True), _array(omega_L, "omega_L", 3, single=True)
     cb, sb = math.cos(eta[1]), math.sin(eta[1])
     cg, sg = math.cos(eta[2]), math.sin(eta[2])
     roll_rate = (cg * omega_L[0] + sg * omega_L[1]) / cb
@@ -204,9 +229,11 @@ def forward_kinematics(geometry: PlatformGeometry, lengths, q_guess=None, tol: f
     J is singular, when the iterate falls into the mirror mode (plate below the base) or
     when the iteration cap is reached.
     """
-    lengths = np.asarray(lengths, dtype=float)
-    q = np.array(geometry.home_pose if q_guess is None else q_guess, dtype=float)
-    if lengths.shape != (6,) or not math.isfinite(lengths.sum()) or lengths.min() <= 0:
+    lengths = _array(lengths, "lengths", 6, single=True)
+    q = np.array(geometry.home_pose if q_guess is None
+                 else _array(q_guess, "q_guess", 6, single=True), dtype=float)
+    _check_solver_settings(tol, max_iterations)
+    if not math.isfinite(lengths.sum()) or lengths.min() <= 0:
         return FKResult(q if _finite_pose(q) else geometry.home_pose.copy(),
                         FKStatus.INVALID_INPUT, 0, math.inf)
     if not _finite_pose(q):
@@ -270,9 +297,15 @@ def forward_kinematics_batch(geometry: PlatformGeometry, lengths, q_guess=None,
     ``SINGULAR_HADAMARD`` at every iterate (one LU per row instead of an SVD); each row
     stops updating as soon as it converges or fails.
     """
-    lengths = np.atleast_2d(np.asarray(lengths, dtype=float))
+    lengths = _array(lengths, "lengths", 6)
+    if lengths.ndim > 2:
+        raise ValueError(f"lengths must have shape (6,) or (N, 6), got {lengths.shape}")
+    lengths = np.atleast_2d(lengths)
     n = lengths.shape[0]
-    guess = geometry.home_pose if q_guess is None else np.asarray(q_guess, dtype=float)
+    guess = geometry.home_pose if q_guess is None else _array(q_guess, "q_guess", 6)
+    if guess.shape not in ((6,), (n, 6)):
+        raise ValueError(f"q_guess must have shape (6,) or ({n}, 6), got {guess.shape}")
+    _check_solver_settings(tol, max_iterations)
     q = np.broadcast_to(guess, (n, 6)).copy()
     status = np.full(n, FKStatus.MAX_ITERATIONS, dtype=np.int8)
     iterations = np.zeros(n, dtype=np.int32)

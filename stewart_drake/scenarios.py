@@ -23,6 +23,7 @@ from .geometry import PlatformGeometry
 from .plant import PlantConfig, default_simulator_config
 from .sampled import SAMPLE_PERIOD
 from .sensors import LengthSensorConfig, RateGyroConfig
+from .validation import check_document, check_name, check_simulator, resolve_csv_file
 
 #: Where the paper's experiments live (the repository's diagrams/ folder).
 SCENARIO_DIR = Path(__file__).resolve().parent / "data" / "diagrams"  # -> ../diagrams
@@ -66,6 +67,7 @@ class Scenario:
     def validate(self) -> None:
         """Check every part, the command against the workspace included, before any
         simulation starts (ConfigurationError names the field)."""
+        check_name(self.name)
         require(isinstance(self.duration, (int, float)) and math.isfinite(self.duration)
                 and 0 < self.duration <= 3600, "duration", self.duration, "(0, 3600] s")
         self.geometry.validate()
@@ -83,14 +85,7 @@ class Scenario:
         self.logging.validate()
         require(self.logging.metrics_start < self.duration, "logging.metrics_start",
                 self.logging.metrics_start, f"< duration = {self.duration} s")
-        require(self.simulator.integration_scheme in _integration_schemes(),
-                "simulator.integration_scheme", self.simulator.integration_scheme,
-                f"one of {_integration_schemes()}")
-        require(math.isfinite(self.simulator.accuracy) and 0 < self.simulator.accuracy < 1,
-                "simulator.accuracy", self.simulator.accuracy, "(0, 1)")
-        require(math.isfinite(self.simulator.max_step_size)
-                and 0 < self.simulator.max_step_size <= 0.1, "simulator.max_step_size",
-                self.simulator.max_step_size, "(0, 0.1] s")
+        check_simulator(self.simulator)
         check_command_in_workspace(self.geometry, trajectory(self.command, self.geometry),
                                    self.duration)
 
@@ -103,9 +98,11 @@ def _integration_schemes():
 def load_scenario(path=None, text: str | None = None) -> Scenario:
     """Load and validate a scenario file (or YAML ``text``); missing keys keep defaults.
 
-    A missing file, a YAML syntax error, an unknown key, a wrong type or a value out of
+    A missing or empty file (write ``{}`` for the defaults), a YAML syntax error, a key
+    given twice, an unknown key, a wrong type (a quoted number included) or a value out of
     range raises :class:`ConfigurationError` with one line that names it (the dotted key,
-    e.g. ``controller.robust.r0``, for unknown keys and wrong types).
+    e.g. ``controller.robust.r0``, for unknown keys and wrong types). A relative
+    ``command.csv_file`` resolves against the scenario file's folder.
     """
     where = "scenario"
     if path is not None:
@@ -117,8 +114,10 @@ def load_scenario(path=None, text: str | None = None) -> Scenario:
             text = path.read_text()
         except (OSError, UnicodeDecodeError) as error:
             raise ConfigurationError(f"{where} is invalid: cannot be read ({error})") from None
+    text = "{}" if text is None else text
+    check_document(text, where, Scenario, _field_types)  # empty, duplicate keys, "5"
     try:
-        scenario = _load_typed(text or "{}")
+        scenario = _load_typed(text)
     except ConfigurationError:
         raise
     except yaml.YAMLError as error:
@@ -129,6 +128,7 @@ def load_scenario(path=None, text: str | None = None) -> Scenario:
             from None
     except (RuntimeError, ValueError, TypeError, AssertionError, AttributeError) as error:
         raise ConfigurationError(f"{where} is invalid: {_explain(text, error)}") from None
+    resolve_csv_file(scenario.command, path)  # relative to the scenario file's folder
     scenario.validate()
     return scenario
 
@@ -188,6 +188,11 @@ def _find_refused_entry(value, schema, key: str, wrap):
             if found is not None:
                 return found
         return None
+    if typing.get_origin(schema) is list and not isinstance(value, list):
+        (item_schema,) = typing.get_args(schema)
+        shown = "null" if value is None else f"{type(value).__name__} {value!r}"
+        return key, (f"expected a list of {getattr(item_schema, '__name__', item_schema)} "
+                     f"entries (e.g. [{{...}}, {{...}}], or [] for none), got {shown}")
     if typing.get_origin(schema) is list and isinstance(value, list):
         (item_schema,) = typing.get_args(schema)
         for i, sub in enumerate(value):
