@@ -247,8 +247,15 @@ def cmd_diagram(args) -> int:
 
 
 # ------------------------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (no usage block), like the others."""
+
+    def error(self, message):
+        self.exit(USER_ERROR, f"{PROG}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog=PROG, description="Drake digital twin of a 6-DOF Stewart platform (RNTC, "
                                "NCFFC, PIDFFC, PID): simulate scenarios, reproduce the paper.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_package_version()}")
