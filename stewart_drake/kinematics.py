@@ -31,6 +31,8 @@ LARGE_STEP = 0.05
 def _array(value, name: str, size: int, single: bool = False) -> np.ndarray:
     """``value`` as floats of shape (size,) (or (..., size) unless ``single``), else a
     ValueError naming the argument."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (size,):
+        return value  # the hot path: one pose, already an array
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -42,10 +44,13 @@ def _array(value, name: str, size: int, single: bool = False) -> np.ndarray:
 
 
 def _check_solver_settings(tol, max_iterations) -> None:
-    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) \
-            or not math.isfinite(tol) or tol <= 0:
+    try:
+        tol_ok = 0 < tol < math.inf and not isinstance(tol, bool)
+    except TypeError:
+        tol_ok = False
+    if not tol_ok:
         raise ValueError(f"tol must be a finite number > 0 (m), got {tol!r}")
-    if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) \
+    if not (type(max_iterations) is int or isinstance(max_iterations, np.integer)) \
             or max_iterations < 0:
         raise ValueError(f"max_iterations must be an integer >= 0, got {max_iterations!r}")
 
