@@ -225,3 +225,23 @@ def test_system_exit_inside_a_run_is_recorded_as_a_failure(tmp_path, monkeypatch
     assert saved["status"] == "failed" and "pydrake gave up" in saved["message"]
     with np.load(tmp_path / "run" / "logs.npz") as logs:
         assert 0.05 < logs["time"][-1] < 0.2  # what it logged until the failure
+
+
+# --------------------------------------------------------------------------------------
+# reproduce on one process: a stop ends the job at the run it stopped
+# --------------------------------------------------------------------------------------
+def test_reproduce_on_one_process_stops_at_the_interrupted_run(tmp_path, monkeypatch):
+    from stewart_drake import reproduce
+    specs = reproduce.plan(duration=1.0, metrics_start=0.5)
+    ran = []
+
+    def fake_run_one(spec, runs_dir):
+        ran.append(spec.key)
+        status = "interrupted" if len(ran) == 2 else "completed"
+        return reproduce.RunOutcome(spec, status, "", {"status": status}, {})
+
+    monkeypatch.setattr(reproduce, "run_one", fake_run_one)
+    with pytest.raises(reproduce.Interrupted) as stop:
+        reproduce.run_all(specs, tmp_path, jobs=1)
+    assert ran == [s.key for s in specs[:2]]  # nothing after the stopped run
+    assert [o.status for o in stop.value.outcomes] == ["completed", "interrupted"]

@@ -178,3 +178,17 @@ def test_reproduce_stopped_stops_its_workers_and_reports_only_its_runs(signum, t
     assert "completed" in statuses.values()
     print(f"{signal.Signals(signum).name}: runs reported {statuses}")
     assert files(out / "previous") == earlier  # the earlier job, byte for byte
+
+
+def test_reproduce_workers_do_not_outlive_a_killed_parent(tmp_path):
+    """SIGKILL to the parent alone (nothing can be saved then): its workers notice and
+    stop within seconds instead of writing on; the earlier results stay untouched."""
+    out = tmp_path / "reproduce"
+    earlier = fake_earlier_job(out)
+    command = Command(["reproduce", "--out", str(out), "--jobs", "2", "--duration", "2.0",
+                       "--metrics-start", "0.5", "--no-html"], tmp_path)
+    command.wait_for(": completed")
+    os.kill(command.process.pid, signal.SIGKILL)
+    command.process.wait(timeout=30)
+    assert command.group_left(timeout=30) == [], "workers outlived their parent"
+    assert files(out) == earlier
