@@ -148,7 +148,8 @@ def run_one(spec: RunSpec, runs_dir) -> RunOutcome:
     out_dir = Path(runs_dir) / spec.key
     try:
         result = run_scenario(spec.scenario(), out_dir, html_replay=spec.html_replay)
-    except Exception as error:  # noqa: BLE001 - the job goes on; the report shows it
+    except (Exception, SystemExit) as error:  # noqa: BLE001 - the job goes on (pydrake
+        # reports some failures as SystemExit); the report shows it
         text = " ".join(str(error).split()) or type(error).__name__
         return RunOutcome(spec, "failed", f"{type(error).__name__}: {text}",
                           {"status": "failed", "traceback": traceback.format_exc()}, {})
@@ -201,7 +202,7 @@ def _worker(tasks, results, parent_pid: int) -> None:
     try:
         while (item := tasks.get()) is not None:
             spec, runs_dir = item
-            results.put(("started", spec.key))
+            results.put(("started", (spec.key, os.getpid())))
             outcome = run_one(spec, runs_dir)
             results.put(("done", dataclasses.replace(outcome, logs={})))  # logs: on disk
             if outcome.status == "interrupted":
@@ -255,12 +256,21 @@ def run_all(specs: list[RunSpec], runs_dir, jobs: int, on_run_done=None) -> list
     workers = [ctx.Process(target=_worker, args=(tasks, results, os.getpid()), daemon=True)
                for _ in range(jobs)]
 
+    running = {}  # worker pid -> the key of the run it is making
+
     def handle(message):
         kind, value = message
         if kind == "started":
-            started.append(value)
+            started.append(value[0])
+            running[value[1]] = value[0]
         else:
             record(value)
+
+    def died(w) -> None:  # a worker gone without reporting its run (crashed, killed)
+        key = running.pop(w.pid, None)
+        if key is not None and key not in outcomes:
+            record(RunOutcome(by_key[key], "failed", f"its worker process died (exit code "
+                              f"{w.exitcode})", {"status": "failed"}, {}))
 
     try:
         for w in workers:
@@ -269,12 +279,14 @@ def run_all(specs: list[RunSpec], runs_dir, jobs: int, on_run_done=None) -> list
             try:
                 handle(results.get(timeout=0.5))
             except queue.Empty:
+                for w in workers:
+                    if w.exitcode not in (None, 0):
+                        died(w)
                 if not any(w.is_alive() for w in workers):
-                    break  # a worker died without reporting: its runs are listed as failed
-        for key in started:
-            if key not in outcomes:
-                record(RunOutcome(by_key[key], "failed", "its worker process died",
-                                  {"status": "failed"}, {}))
+                    break
+        for w in workers:
+            w.join(timeout=5)
+            died(w)
         return [outcomes[spec.key] for spec in specs if spec.key in outcomes]
     except KeyboardInterrupt:
         with signals_deferred(discard=True):  # already stopping: more Ctrl-C change nothing
