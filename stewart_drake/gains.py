@@ -255,11 +255,10 @@ class ControllerConfig:
     def validate(self) -> None:
         require(self.kind in CONTROLLER_KINDS, "controller.kind", self.kind,
                 f"one of {', '.join(CONTROLLER_KINDS)}")
-        if self.kind in ("RNTC", "NCFFC"):
-            self.task_space.validate("controller.task_space")
-            self.robust.validate("controller.robust")
-        else:
-            self.pid.validate("controller.pid")
+        # Every section, the unused ones too (a later --controller may select them).
+        self.task_space.validate("controller.task_space")
+        self.robust.validate("controller.robust")
+        self.pid.validate("controller.pid")
         self.feed_forward.validate("controller.feed_forward")
 
     @property

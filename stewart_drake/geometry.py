@@ -107,8 +107,9 @@ class PlatformGeometry:
         for name in ("base_pair_half_angle_deg", "top_pair_half_angle_deg"):
             value = getattr(self, name)
             require(0 < value < 60, f"geometry.{name}", value, "(0, 60) deg")
-        require(len(self.stroke) == 2 and 0 < self.stroke[0] < self.stroke[1],
-                "geometry.stroke", self.stroke, "[l_min, l_max] with 0 < l_min < l_max")
+        require(len(self.stroke) == 2 and all(math.isfinite(v) for v in self.stroke)
+                and 0 < self.stroke[0] < self.stroke[1],
+                "geometry.stroke", self.stroke, "[l_min, l_max] with 0 < l_min < l_max, finite")
         lo, hi = self.stroke
         require(lo < self.home_length < hi, "geometry.home_length", self.home_length,
                 f"inside the stroke ({lo}, {hi})")

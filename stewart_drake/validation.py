@@ -21,6 +21,8 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 #: simulator.target_realtime_rate: 0 (as fast as possible) or within these bounds.
 REALTIME_RATE_RANGE = (0.1, 100.0)
 _NUMBERS = (float, int)
+#: libyaml's parser when PyYAML has it (about 10x faster; the same nodes and marks).
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 def check_document(text: str, where: str, schema, field_types) -> None:
@@ -28,7 +30,7 @@ def check_document(text: str, where: str, schema, field_types) -> None:
     a quoted number where the schema (a dataclass, through ``field_types(schema)``) wants
     a number. YAML syntax errors are left to the loader."""
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yaml.compose(text, Loader=_LOADER)
     except yaml.YAMLError:
         return
     if root is None:

@@ -88,6 +88,9 @@ BAD_SCENARIOS = {
                                       "top_pair_half_angle_deg": 30.0}), "leg is vertical"),
     "singular Jacobian at home": (_with(geometry={"base_pair_half_angle_deg": 50.0}),
                                   "Jacobian at home"),
+    "stroke infinite": ("geometry: {stroke: [0.365, .inf]}\n", "geometry.stroke"),
+    "gain of the unused controller": (_with(controller={"kind": "RNTC", "pid": {"kp": -1.0}}),
+                                      "controller.pid.kp"),
     "stroke reversed": (_with(geometry={"stroke": [0.51, 0.365]}), "geometry.stroke"),
     "home outside the stroke": (_with(geometry={"home_length": 0.6}), "geometry.home_length"),
     "effort limit zero": (_with(geometry={"cylinder": {"effort_limit": 0.0}}),
@@ -261,3 +264,39 @@ def test_kinematics_refuse_bad_arguments_naming_them(case):
 def test_fk_still_reports_bad_length_values_without_raising():
     from stewart_drake.kinematics import FKStatus
     assert forward_kinematics(G, np.full(6, np.nan)).status == FKStatus.INVALID_INPUT
+
+
+def _numeric_leaves(data, path=()):
+    if isinstance(data, dict):
+        for key, value in data.items():
+            yield from _numeric_leaves(value, path + (key,))
+    elif isinstance(data, list):
+        for i, value in enumerate(data):
+            yield from _numeric_leaves(value, path + (i,))
+    elif isinstance(data, float):
+        yield path
+
+
+def test_every_numeric_field_refuses_nan_naming_its_key():
+    """Every float of the full scenario (each leaf dump_scenario writes), set to NaN alone
+    on a loaded scenario: validate() raises a ConfigurationError naming that key, never a
+    crash or a silent NaN (the YAML route to validate() is the table above)."""
+    from stewart_drake.errors import ConfigurationError
+    from stewart_drake.scenarios import Scenario, dump_scenario, load_scenario
+    text = "{duration: 1.0, logging: {metrics_start: 0.5}}"
+    leaves = list(_numeric_leaves(yaml.safe_load(dump_scenario(load_scenario(text=text)))))
+    assert len(leaves) > 150
+    for path in leaves:
+        scenario = load_scenario(text=text)
+        parent = scenario
+        for key in path[:-1]:
+            parent = parent[key] if isinstance(key, int) else getattr(parent, key)
+        if isinstance(path[-1], int):
+            parent[path[-1]] = float("nan")
+        else:
+            setattr(parent, path[-1], float("nan"))
+        with pytest.raises(ConfigurationError) as refused:
+            scenario.validate()
+        named = [p for p in path if isinstance(p, str)][-1]
+        assert named in str(refused.value), (path, str(refused.value))
+    assert isinstance(scenario, Scenario)
