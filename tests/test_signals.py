@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from stewart_drake import cli
+from stewart_drake.reproduce import plan
 
 REPO = Path(__file__).resolve().parents[1]
 SIGNALS = [signal.SIGINT, signal.SIGTERM]
@@ -158,7 +159,7 @@ def test_reproduce_stopped_stops_its_workers_and_reports_only_its_runs(signum, t
     reported = {f"{e}_{c}": r for e, runs in report["experiments"].items()
                 for c, r in runs.items()}
     saved = {p.name for p in (out / "runs").iterdir()}
-    assert 1 <= len(reported) < 13
+    assert 1 <= len(reported) < len(plan())
     assert saved <= set(reported)  # no run folder the report does not describe
     statuses = {}
     for key, entry in reported.items():
