@@ -34,9 +34,10 @@ DURATION, START = 0.8, 0.3
 
 
 def hold(simulator=None, extra: str = "", kind: str = "PIDFFC"):
-    scenario = load_scenario(text=(
+    controller = "" if "controller:" in extra else f"controller: {{kind: {kind}}}\n"
+    scenario = load_scenario(text=(  # (a key given twice is refused: one controller line)
         f"name: hold\nduration: {DURATION}\ncommand: {{sinusoids: []}}\n"
-        f"controller: {{kind: {kind}}}\nlogging: {{metrics_start: {START}}}\n{extra}"))
+        f"{controller}logging: {{metrics_start: {START}}}\n{extra}"))
     if simulator is not None:
         scenario.simulator = simulator
     run = run_scenario(scenario, None)
