@@ -2,6 +2,11 @@
 -> controller -> cylinder forces, with the command source, a rate gyro for validation, and
 ``LogVectorOutput`` loggers on every signal worth plotting.
 
+Sensor path: truth ``leg_lengths`` -> LengthSensor -> EncoderFaults (faults.py) ->
+estimator and supervisor. Force path: controller ``force`` (logged as ``force``, the
+commanded force) -> Supervisor (supervisor.py) -> ForceFaults -> plant actuation (logged as
+``applied_force``). Each path is wired by one small function below.
+
 ``build_closed_loop(scenario)`` assembles it; ``ClosedLoop.initialize(context)`` puts the
 plant at the command's initial pose in static balance and every stage at rest there.
 """
@@ -15,10 +20,12 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 from .commands import TaskSpaceCommand, trajectory
 from .controllers import make_controller
 from .estimator import PoseEstimator
+from .faults import EncoderFaults, ForceFaults
 from .kinematics import inverse_kinematics
 from .plant import StewartPlatform, add_stewart_platform
 from .scenarios import Scenario
 from .sensors import LengthSensor, RateGyro
+from .supervisor import Supervisor, limits_for_scenario
 from .visualization import add_visualizer
 
 #: Logged signals: name -> (system attribute, output port name).
@@ -29,6 +36,7 @@ LOGGED = {
     "leg_lengths": ("truth", "leg_lengths"),
     "closure_gap": ("truth", "closure_gap"),
     "measured_lengths": ("sensor", "measured_lengths"),
+    "encoder_readings": ("encoder_faults", "faulty_lengths"),  # what the controller reads
     "gyro": ("gyro", "angular_velocity"),
     "lengths_hat": ("estimator", "lengths_hat"),
     "length_rates_hat": ("estimator", "length_rates_hat"),
@@ -39,6 +47,8 @@ LOGGED = {
     "saturated": ("controller", "saturated"),
     "sliding_variable": ("controller", "sliding_variable"),
     "w2_norm": ("controller", "w2_norm"),
+    "supervisor_status": ("supervisor", "status"),  # [state, fault code, leg, time]
+    "applied_force": ("force_faults", "faulty_force"),  # what reaches the plant
 }
 
 
@@ -55,6 +65,9 @@ class ClosedLoop:
     estimator: PoseEstimator
     controller: object
     trajectory: object
+    supervisor: Supervisor = None
+    encoder_faults: EncoderFaults = None
+    force_faults: ForceFaults = None
     loggers: dict = field(default_factory=dict)
     log_sizes: dict = field(default_factory=dict)  # logged signal -> its size
     visualizer: object = None  # MeshcatVisualizer, when built with a Meshcat
@@ -79,6 +92,8 @@ class ClosedLoop:
             self.platform.set_task_state(plant_context, q0, qdot0)
         self.estimator.set_initial_pose(
             self.estimator.GetMyMutableContextFromRoot(root_context), q0)
+        self.supervisor.set_initial_pose(
+            self.supervisor.GetMyMutableContextFromRoot(root_context), q0)
 
     def logs(self, root_context) -> dict[str, np.ndarray]:
         """Every logged signal as an array (samples x size), plus ``time``, aligned so that
@@ -131,15 +146,18 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     builder.Connect(truth.GetOutputPort("leg_lengths"), sensor.GetInputPort("true_lengths"))
     builder.Connect(truth.GetOutputPort("task_pose"), gyro.GetInputPort("task_pose"))
     builder.Connect(truth.GetOutputPort("task_velocity"), gyro.GetInputPort("task_velocity"))
-    builder.Connect(sensor.GetOutputPort("measured_lengths"),
+    readings = add_encoder_path(builder, scenario, sensor)
+    builder.Connect(readings.GetOutputPort("faulty_lengths"),
                     estimator.GetInputPort("measured_lengths"))
     for port in ("q_hat", "qdot_hat", "lengths_hat", "length_rates_hat"):
         if controller.HasInputPort(port):
             builder.Connect(estimator.GetOutputPort(port), controller.GetInputPort(port))
     builder.Connect(command.GetOutputPort("reference"), controller.GetInputPort("reference"))
-    builder.Connect(controller.GetOutputPort("force"), platform.force_input)
+    supervisor, force_faults = add_force_path(builder, scenario, q0, command, readings,
+                                              estimator, controller, platform.force_input)
     parts = dict(command=command, truth=truth, sensor=sensor, gyro=gyro, estimator=estimator,
-                 controller=controller)
+                 controller=controller, supervisor=supervisor, encoder_faults=readings,
+                 force_faults=force_faults)
     # One logger for everything (a Multiplexer in front): every extra logger would cost
     # the simulator per integrator step, not per sample.
     ports = [parts[part].GetOutputPort(port) for part, port in LOGGED.values()]
@@ -156,5 +174,35 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     diagram = builder.Build()
     diagram.set_name(f"stewart_closed_loop_{controller.get_name()}")
     return ClosedLoop(scenario, diagram, platform, command, sensor, gyro, estimator,
-                      controller, traj, loggers=loggers, log_sizes=log_sizes,
+                      controller, traj, supervisor=supervisor, encoder_faults=readings,
+                      force_faults=force_faults, loggers=loggers, log_sizes=log_sizes,
                       visualizer=visualizer, meshcat=meshcat)
+
+
+def add_encoder_path(builder, scenario: Scenario, sensor) -> EncoderFaults:
+    """LengthSensor -> EncoderFaults (the scenario's encoder faults; a pass-through
+    without): what the estimator and the supervisor read."""
+    faults = builder.AddNamedSystem("encoder_faults", EncoderFaults(scenario.faults))
+    builder.Connect(sensor.GetOutputPort("measured_lengths"), faults.GetInputPort("lengths"))
+    return faults
+
+
+def add_force_path(builder, scenario: Scenario, q0, command, readings, estimator,
+                   controller, plant_force_input) -> tuple[Supervisor, ForceFaults]:
+    """controller ``force`` -> Supervisor -> ForceFaults -> ``plant_force_input``. The
+    supervisor reads the encoders (``readings``), the estimator, the command and the
+    controller's force and saturation flags."""
+    supervisor = builder.AddNamedSystem("supervisor", Supervisor(
+        scenario.geometry, scenario.supervisor, limits_for_scenario(scenario),
+        initial_pose=q0))
+    builder.Connect(readings.GetOutputPort("faulty_lengths"),
+                    supervisor.GetInputPort("measured_lengths"))
+    for port in ("q_hat", "fk_status"):
+        builder.Connect(estimator.GetOutputPort(port), supervisor.GetInputPort(port))
+    builder.Connect(command.GetOutputPort("reference"), supervisor.GetInputPort("reference"))
+    for port in ("force", "saturated"):
+        builder.Connect(controller.GetOutputPort(port), supervisor.GetInputPort(port))
+    force_faults = builder.AddNamedSystem("force_faults", ForceFaults(scenario.faults))
+    builder.Connect(supervisor.GetOutputPort("force"), force_faults.GetInputPort("force"))
+    builder.Connect(force_faults.GetOutputPort("faulty_force"), plant_force_input)
+    return supervisor, force_faults

@@ -33,8 +33,10 @@ MONITOR_PERIOD = 0.03  # s of simulated time between divergence checks
 
 @dataclass
 class RunResult:
-    """What a run produced. ``status``: ``completed``, ``diverged``, ``failed`` or
-    ``interrupted`` (Ctrl-C); all but the first keep what was logged until then."""
+    """What a run produced. ``status``: ``completed``, ``faulted`` (the supervisor detected
+    a fault and reacted; the run went on to its end), ``diverged``, ``failed`` or
+    ``interrupted`` (Ctrl-C); all keep what was logged. ``ok``: completed and within the
+    scenario's ``bounds`` (``summary["bounds"]``)."""
 
     scenario: Scenario
     status: str
@@ -48,7 +50,8 @@ class RunResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == "completed"
+        return self.status == "completed" and not self.summary.get("bounds", {}).get(
+            "violations")
 
 
 def _divergence_monitor(loop: ClosedLoop, tripped: list):
@@ -61,6 +64,7 @@ def _divergence_monitor(loop: ClosedLoop, tripped: list):
     """
     plant, truth = loop.platform.plant, loop.platform.truth
     period, next_check = MONITOR_PERIOD, [0.0]
+    supervisor = loop.supervisor
 
     def fail(reason: str):
         tripped.append(reason)
@@ -74,6 +78,9 @@ def _divergence_monitor(loop: ClosedLoop, tripped: list):
         x = plant.GetOutputPort("state").Eval(plant.GetMyContextFromRoot(root_context))
         if not math.isfinite(float(np.sum(x))):
             return fail("the plant state became NaN")
+        if supervisor is not None and supervisor_tripped(
+                supervisor.get_state(supervisor.GetMyContextFromRoot(root_context))):
+            return EventStatus.Succeeded()  # the supervisor stops the platform, not the command
         pose = truth.task_pose_from_state(x)
         error = np.abs(pose - loop.trajectory.evaluate(t)[0])
         if np.any(error > DIVERGENCE_LIMITS):
@@ -132,6 +139,7 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
     logs = loop.logs(context)
     summary = summarize(logs, loop.trajectory, scenario.geometry,
                         scenario.logging.metrics_start)
+    status, message = supervisor_verdict(summary, logs, scenario, status, message)
     summary.update(status=status, message=message, controller=loop.controller.get_name(),
                    custom_controller=controller is not None,
                    scenario=scenario.name, simulated_time_s=float(context.get_time()),
@@ -143,6 +151,52 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
     if out_dir is not None:
         result.out_dir = save_results(result, out_dir, replay)
     return result
+
+
+def supervisor_tripped(state) -> bool:
+    """Whether a supervisor's discrete state has left ``normal``."""
+    return state[0] != 0
+
+
+def supervisor_verdict(summary: dict, logs: dict, scenario: Scenario, status: str,
+                       message: str) -> tuple[str, str]:
+    """Add ``supervisor`` (the first fault and the reaction) and ``bounds`` (the
+    violated bounds) to ``summary``; a completed run whose supervisor tripped is
+    ``faulted``."""
+    from .supervisor import describe_status
+    from .verdict import check_bounds
+    rows = logs.get("supervisor_status")
+    report = {"enabled": scenario.supervisor.enabled,
+              "reaction": scenario.supervisor.reaction, "faulted": False}
+    if rows is not None and len(rows):
+        tripped = np.flatnonzero(rows[:, 0] != 0)
+        last = describe_status(rows[-1])
+        report.update(final_state=last["state"])
+        if len(tripped):
+            first = describe_status(rows[tripped[0]])
+            report.update(faulted=True, first_fault={
+                "fault": first["fault"], "code": first["fault_code"], "leg": first["leg"],
+                "time_s": first["time_s"], "reaction_state": first["state"]})
+    summary["supervisor"] = report
+    summary["injected_faults"] = [
+        {"kind": f.kind, "start_s": f.start, "duration_s": f.duration, "legs": f.legs,
+         "magnitude": f.magnitude} for f in scenario.faults]
+    if "applied_force" in logs and len(logs["applied_force"]):
+        summary["max_applied_force_n"] = float(np.max(np.abs(logs["applied_force"])))
+    # while the supervisor stops the platform the command no longer applies: the bounds
+    # are for runs that tracked it
+    violations = [] if report["faulted"] else check_bounds(summary, scenario.bounds)
+    summary["bounds"] = {"enabled": scenario.bounds.enabled, "violations": violations,
+                         "within_bounds": not violations}
+    if report["faulted"] and status == "completed":
+        f = report["first_fault"]
+        leg = f" on leg {f['leg']}" if f["leg"] >= 0 else ""
+        status = "faulted"
+        message = (f"supervisor: {f['fault']}{leg} at t = {f['time_s']:.4g} s, reaction "
+                   f"{scenario.supervisor.reaction} (final state {report['final_state']})")
+    elif violations and status == "completed":
+        message = "out of bounds: " + "; ".join(violations)
+    return status, message
 
 
 def check_output_dir(out_dir) -> Path:

@@ -18,11 +18,14 @@ from pydrake.systems.analysis import SimulatorConfig
 from .commands import CommandConfig, check_command_in_workspace, trajectory
 from .errors import ConfigurationError, require
 from .estimator import EstimatorConfig
+from .faults import FaultConfig, validate_faults
 from .gains import ControllerConfig
 from .geometry import PlatformGeometry
 from .plant import PlantConfig, default_simulator_config
 from .sampled import SAMPLE_PERIOD
 from .sensors import LengthSensorConfig, RateGyroConfig
+from .supervisor import SupervisorConfig
+from .verdict import RunBounds
 
 #: Where the paper's experiments live (the repository's diagrams/ folder).
 SCENARIO_DIR = Path(__file__).resolve().parent / "data" / "diagrams"  # -> ../diagrams
@@ -62,6 +65,10 @@ class Scenario:
     command: CommandConfig = field(default_factory=CommandConfig)
     simulator: SimulatorConfig = field(default_factory=default_simulator_config)
     logging: LoggingConfig = field(default_factory=LoggingConfig)
+    # issue 9: injected faults, the safety supervisor, the run's verdict bounds
+    faults: list[FaultConfig] = field(default_factory=list)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    bounds: RunBounds = field(default_factory=RunBounds)
 
     def validate(self) -> None:
         """Check every part, the command against the workspace included, before any
@@ -81,6 +88,12 @@ class Scenario:
         self.controller.validate()
         self.command.validate()
         self.logging.validate()
+        validate_faults(self.faults)
+        for i, fault in enumerate(self.faults):
+            require(fault.start < self.duration, f"faults[{i}].start", fault.start,
+                    f"< duration = {self.duration} s (a fault inside the run)")
+        self.supervisor.validate()
+        self.bounds.validate()
         require(self.logging.metrics_start < self.duration, "logging.metrics_start",
                 self.logging.metrics_start, f"< duration = {self.duration} s")
         require(self.simulator.integration_scheme in _integration_schemes(),

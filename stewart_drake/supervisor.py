@@ -1,0 +1,435 @@
+"""A safety supervisor in the 3 ms loop, between the controller and the cylinders (issue 9).
+
+:class:`Supervisor` sees only what the real controller sees: the encoder readings, the
+estimator's outputs (``q_hat``, ``fk_status``), the command and the controller's force and
+saturation flags, plus the force it sent itself. Never the plant's truth. Every sample it
+runs the detectors of :data:`FAULTS` (in that order; the first that trips is reported):
+
+==========================  ==========================================================
+``encoder_not_finite``      a reading NaN/inf for ``max_invalid_samples`` samples in a row
+``encoder_out_of_stroke``   a reading beyond the stroke by more than an end stop can
+                            yield under the full force (``effort_limit / stiffness``)
+``encoder_jump``            ``|l_k - 2 l_{k-1} + l_{k-2}|`` above what the full force can
+                            do in one sample, ``a_max T^2`` (+ the encoder's noise)
+``encoder_frozen``          a reading bit-identical for ``frozen_samples`` samples while
+                            the force sent beyond the static load exceeds the breakaway
+                            friction (+ ``frozen_force_margin``): the leg had to move
+``lengths_inconsistent``    FK did not converge and its residual stays above
+                            ``closure_residual``: a set of lengths no pose closes
+``fk_failures``             FK failed ``max_fk_failures`` samples in a row
+``estimator_coasting``      the estimator coasted on its prediction (no FK update) for
+                            longer than ``max_coast_time``
+``tracking_envelope``       ``|q_hat - q_d|`` beyond ``tracking_envelope`` on an axis
+``force_saturated``         a cylinder saturated for longer than ``max_saturation_time``
+``cylinder_not_following``  a force beyond the static load + breakaway +
+                            ``follow_force_margin`` held for ``follow_time`` while the
+                            leg did not move in its direction
+==========================  ==========================================================
+
+On the first fault the supervisor latches it and reacts (``reaction``):
+
+* ``controlled_stop``: HOLD the leg lengths read at detection (a bad encoder's leg: the
+  length of the pose fitted to the good encoders, with the last good pose as prior) with a
+  leg-space PD of ``hold_bandwidth`` (critically damped on the legs' apparent mass) plus the
+  nominal plate weight, for ``hold_time``; then LOWER the set points at ``lower_speed`` to
+  the bottom of the stroke; then RAMP the forces to zero over ``ramp_time``: STOPPED, the
+  plate resting on the end stops.
+* ``forces_off``: every force zero from the detection on (OFF).
+
+Output ``force`` (6, N) and ``status`` (4): ``[state, fault code, leg (-1: none or not one
+leg), fault time (s, -1: none)]`` with the state and code numbering of :data:`STATES` and
+:data:`FAULTS` (code 0: no fault). Thresholds not set in the scenario are derived from the
+geometry, the cylinders and the encoders in :func:`supervisor_limits` (one source of
+truth; docs/supervisor.md gives the numbers).
+"""
+
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import require
+from .gains import leg_mass_matrix
+from .geometry import PlatformGeometry
+from .kinematics import fast_kinematics, jacobian
+from .nominal_model import NominalPlateModel
+from .sampled import SAMPLE_PERIOD, SampledSystem
+
+#: Fault codes (1-based; 0: none), in the order the detectors run.
+FAULTS = ("encoder_not_finite", "encoder_out_of_stroke", "encoder_jump", "encoder_frozen",
+          "lengths_inconsistent", "fk_failures", "estimator_coasting", "tracking_envelope",
+          "force_saturated", "cylinder_not_following")
+#: Encoder faults: the leg concerned is treated as a bad encoder during the stop.
+ENCODER_FAULTS = FAULTS[:4]
+STATES = ("normal", "hold", "lower", "ramp", "stopped", "off")
+REACTIONS = ("controlled_stop", "forces_off")
+NORMAL, HOLD, LOWER, RAMP, STOPPED, OFF = range(6)
+#: Input ports and sizes.
+INPUTS = (("measured_lengths", 6), ("q_hat", 6), ("fk_status", 3), ("reference", 18),
+          ("force", 6), ("saturated", 6))
+
+
+def fault_code(name: str) -> int:
+    return FAULTS.index(name) + 1
+
+
+def fault_name(code) -> str:
+    code = int(code)
+    return FAULTS[code - 1] if 1 <= code <= len(FAULTS) else "none"
+
+
+@dataclass
+class SupervisorConfig:
+    """The scenario's ``supervisor:`` section (s, m, rad, N, Hz). Defaults never trip on
+    the paper's experiments (tests/test_supervisor.py, docs/supervisor.md)."""
+
+    enabled: bool = True
+    reaction: str = "controlled_stop"  # or "forces_off"
+    max_invalid_samples: int = 3
+    max_fk_failures: int = 3
+    max_coast_time: float = 0.015  # s
+    closure_residual: float = 1e-3  # m
+    frozen_samples: int = 5
+    frozen_force_margin: float = 30.0  # N, over breakaway + static load
+    tracking_envelope: list[float] = field(
+        default_factory=lambda: [0.01, 0.01, 0.01, 0.05, 0.05, 0.05])  # m, rad
+    max_saturation_time: float = 0.1  # s
+    follow_force_margin: float = 100.0  # N, over breakaway + static load
+    follow_time: float = 0.03  # s
+    hold_time: float = 0.5  # s
+    hold_bandwidth: float = 5.0  # Hz
+    lower_speed: float = 0.05  # m/s
+    ramp_time: float = 0.2  # s
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self, prefix: str = "supervisor") -> None:
+        require(isinstance(self.enabled, bool), f"{prefix}.enabled", self.enabled,
+                "true or false")
+        require(self.reaction in REACTIONS, f"{prefix}.reaction", self.reaction,
+                f"one of {', '.join(REACTIONS)}")
+        for name, lo, hi in (("max_invalid_samples", 1, 10), ("max_fk_failures", 1, 10),
+                             ("frozen_samples", 2, 10)):
+            value = getattr(self, name)
+            require(isinstance(value, int) and not isinstance(value, bool)
+                    and lo <= value <= hi, f"{prefix}.{name}", value,
+                    f"an integer in [{lo}, {hi}] samples (at most 30 ms)")
+        for name, lo, hi, unit in (("max_coast_time", 0.003, 0.03, "s"),
+                                   ("closure_residual", 1e-6, 0.05, "m"),
+                                   ("frozen_force_margin", 0.0, 2670.0, "N"),
+                                   ("max_saturation_time", 0.003, 10.0, "s"),
+                                   ("follow_force_margin", 0.0, 2670.0, "N"),
+                                   ("follow_time", 0.006, 1.0, "s"),
+                                   ("hold_time", 0.0, 3600.0, "s"),
+                                   ("hold_bandwidth", 0.5, 20.0, "Hz"),
+                                   ("lower_speed", 1e-3, 0.5, "m/s"),
+                                   ("ramp_time", 0.003, 10.0, "s")):
+            value = getattr(self, name)
+            require(isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value) and lo <= value <= hi, f"{prefix}.{name}",
+                    value, f"[{lo:g}, {hi:g}] {unit}")
+        env = self.tracking_envelope
+        require(isinstance(env, list) and len(env) == 6
+                and all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+                        for v in env), f"{prefix}.tracking_envelope", env,
+                "6 positive numbers [m, m, m, rad, rad, rad]")
+
+
+@dataclass
+class SupervisorLimits:
+    """The numbers the detectors and the stop use, derived by :func:`supervisor_limits`."""
+
+    stroke: tuple  # (l_min, l_max) of the mechanism, m
+    stroke_margin: float  # m, a reading beyond the stroke by more is implausible
+    jump_limit: float  # m, bound on the second difference of a reading
+    static_force: np.ndarray  # N (6), the nominal plate weight on each leg at home
+    breakaway: np.ndarray  # N (6), nominal static friction of each cylinder
+    leg_mass: np.ndarray  # kg (6), apparent mass of each leg at home (plate + legs)
+    kp: np.ndarray  # N/m (6), hold PD
+    kd: np.ndarray  # N s/m (6)
+    force_limit: float  # N
+    max_acceleration: float  # m/s^2, a_max behind jump_limit
+
+
+def supervisor_limits(geometry: PlatformGeometry, config: SupervisorConfig,
+                      sensor_resolution: float = 2.5e-6, sensor_noise_std: float = 2e-6,
+                      end_stop_stiffness: float = 1e6, friction=None,
+                      period: float = SAMPLE_PERIOD) -> SupervisorLimits:
+    """Thresholds from the geometry, cylinders, encoders and stops (docs/supervisor.md).
+
+    * ``a_max``: the largest leg acceleration all six forces at ``effort_limit`` can give,
+      ``max_i sum_j |(J M^-1 J^T)_ij| f_max + g``, with ``M`` the plate's (Eq. 1) plus the
+      legs' inertia (gains.leg_mass_matrix) at home; ``jump_limit = a_max T^2 + 4 (q + 3
+      sigma)`` (encoder step ``q``, noise ``sigma``: the second difference of four noisy
+      quantised readings).
+    * stroke margin: ``effort_limit / end_stop_stiffness`` (the stop's compression under
+      the full force) + 2 encoder steps.
+    * static load: ``J^-T G0`` at home; breakaway: the controller's nominal friction,
+      ``breakaway_ratio * coulomb``.
+    * hold PD: ``kp = m w^2``, ``kd = 2 m w`` (critically damped) with ``m`` the diagonal of
+      the leg-space inertia ``J^-T M J^-1`` and ``w = 2 pi hold_bandwidth``.
+    """
+    from .nominal_model import GRAVITY
+    q = geometry.home_pose
+    J = jacobian(geometry, q)
+    plate = NominalPlateModel(geometry)
+    M = plate.mass_matrix(q) + leg_mass_matrix(geometry, q)
+    Jinv = np.linalg.inv(J)
+    mobility = J @ np.linalg.solve(M, J.T)  # leg accelerations per unit leg force
+    f_max = float(geometry.cylinder.effort_limit)
+    a_max = float(np.max(np.abs(mobility).sum(axis=1))) * f_max + GRAVITY
+    jump = a_max * period**2 + 4.0 * (sensor_resolution + 3.0 * sensor_noise_std)
+    leg_mass = np.diag(Jinv.T @ M @ Jinv).copy()
+    w = 2.0 * math.pi * config.hold_bandwidth
+    if friction is None:
+        from .friction import FrictionConfig
+        friction = FrictionConfig()
+    breakaway = friction.breakaway_ratio * friction.coulomb_array
+    return SupervisorLimits(
+        stroke=(geometry.stroke_min, geometry.stroke_max),
+        stroke_margin=f_max / end_stop_stiffness + 2.0 * sensor_resolution,
+        jump_limit=jump,
+        static_force=np.linalg.solve(J.T, plate.gravity(q)),
+        breakaway=np.asarray(breakaway, dtype=float),
+        leg_mass=leg_mass, kp=leg_mass * w**2, kd=2.0 * leg_mass * w,
+        force_limit=f_max, max_acceleration=a_max)
+
+
+def limits_for_scenario(scenario) -> SupervisorLimits:
+    """:func:`supervisor_limits` of a scenario: its geometry, encoders, end stops and the
+    controller's nominal friction."""
+    return supervisor_limits(
+        scenario.geometry, scenario.supervisor, scenario.length_sensor.resolution,
+        scenario.length_sensor.noise_std, scenario.plant.end_stops.stiffness,
+        scenario.controller.feed_forward.friction, scenario.estimator.period)
+
+
+# State layout (indices into the discrete state).
+_MODE, _CODE, _LEG, _TFAULT, _K, _TMODE, _FKFAIL, _COAST = range(8)
+_SLICES = {}
+_start = 8
+for _name in ("z1", "z2", "finite_run", "invalid", "frozen", "sat", "follow", "follow_sign",
+              "follow_l0", "f_prev", "bad", "l_hold", "q_est", "m_prev", "f_ramp"):
+    _SLICES[_name] = slice(_start, _start + 6)
+    _start += 6
+STATE_SIZE = _start
+#: Time the set points rest at the bottom before the forces ramp down (s).
+SETTLE_TIME = 0.2
+#: Weight of the prior (the last good pose) in the fit of a pose to the good encoders.
+PRIOR_WEIGHT = 1e-4
+
+
+class Supervisor(SampledSystem):
+    """The supervisor (see the module docstring). Inputs :data:`INPUTS`; outputs ``force``
+    (6) and ``status`` (4)."""
+
+    def __init__(self, geometry: PlatformGeometry, config: SupervisorConfig | None = None,
+                 limits: SupervisorLimits | None = None, period: float = SAMPLE_PERIOD,
+                 initial_pose=None):
+        config = SupervisorConfig() if config is None else config
+        config.validate()  # again: a YAML loader sets fields after __post_init__
+        super().__init__(period)
+        self.geometry, self.config = geometry, config
+        self.limits = supervisor_limits(geometry, config, period=period) if limits is None \
+            else limits
+        self._kin = fast_kinematics(geometry)
+        self._envelope = np.asarray(config.tracking_envelope, dtype=float)
+        self._ports = {name: self.DeclareVectorInputPort(name, size) for name, size in INPUTS}
+        x0 = np.zeros(STATE_SIZE)
+        x0[_TFAULT] = -1.0
+        x0[_LEG] = -1.0
+        q0 = geometry.home_pose if initial_pose is None else np.asarray(initial_pose, float)
+        x0[_SLICES["q_est"]] = q0
+        self._declare_sampled_state(x0)
+        self._declare_sampled_output("force", 6)
+        self._declare_sampled_output("status", 4)
+        lim = self.limits
+        self._lo = lim.stroke[0] - lim.stroke_margin
+        self._hi = lim.stroke[1] + lim.stroke_margin
+        self._frozen_force = lim.breakaway + config.frozen_force_margin
+        self._follow_force = lim.breakaway + config.follow_force_margin
+        self._follow_samples = max(2, int(round(config.follow_time / period)))
+        self._sat_samples = max(1, int(round(config.max_saturation_time / period)))
+        self._coast_samples = max(1, int(round(config.max_coast_time / period)))
+
+    def set_initial_pose(self, context, q0) -> None:
+        x = self.get_state(context)
+        x[_SLICES["q_est"]] = q0
+        self.set_state(context, x)
+
+    # -- detection ----------------------------------------------------------------------
+    def _detect(self, x, z, q_hat, fk, reference, saturated):
+        """Update the detectors' counters in ``x`` (in place); return ``(code, blamed)``:
+        the first detector that trips (code 0: none) and the legs it blames (bool, 6)."""
+        cfg, lim, S = self.config, self.limits, _SLICES
+        finite = np.isfinite(z)
+        z1, z2 = x[S["z1"]], x[S["z2"]]
+        run = x[S["finite_run"]]
+        trips = []
+
+        invalid = np.where(finite, 0.0, x[S["invalid"]] + 1.0)
+        x[S["invalid"]] = invalid
+        trips.append(invalid >= cfg.max_invalid_samples)
+        with np.errstate(invalid="ignore"):
+            trips.append(finite & ((z < self._lo) | (z > self._hi)))
+            second = np.abs(z - 2.0 * z1 + z2)
+            trips.append(finite & (run >= 2) & (second > lim.jump_limit))
+            excess = x[S["f_prev"]] - lim.static_force
+            pushing = np.abs(excess) > self._frozen_force
+            same = finite & (run >= 1) & (z == z1)
+        frozen = np.where(same & pushing, x[S["frozen"]] + 1.0, 0.0)
+        x[S["frozen"]] = frozen
+        trips.append(frozen >= cfg.frozen_samples)
+        for i, name in enumerate(ENCODER_FAULTS):
+            if trips[i].any():
+                return fault_code(name), trips[i]
+
+        # the readings' history, for the jump and frozen checks
+        x[S["z2"]] = np.where(finite, z1, z2)
+        x[S["z1"]] = np.where(finite, z, z1)
+        x[S["finite_run"]] = np.where(finite, np.minimum(run + 1.0, 2.0), 0.0)
+
+        all_legs = np.ones(6, dtype=bool)
+        converged = fk[0] > 0.5
+        x[_FKFAIL] = 0.0 if converged or not finite.all() else x[_FKFAIL] + 1.0
+        x[_COAST] = 0.0 if converged else x[_COAST] + 1.0
+        if not converged and finite.all() and math.isfinite(fk[2]) \
+                and fk[2] > cfg.closure_residual:
+            return fault_code("lengths_inconsistent"), all_legs
+        if x[_FKFAIL] >= cfg.max_fk_failures:
+            return fault_code("fk_failures"), all_legs
+        if x[_COAST] > self._coast_samples:
+            return fault_code("estimator_coasting"), ~finite if not finite.all() else all_legs
+        if np.any(np.abs(q_hat - reference[0:6]) > self._envelope):
+            return fault_code("tracking_envelope"), all_legs
+
+        sat = np.where(saturated > 0.5, x[S["sat"]] + 1.0, 0.0)
+        x[S["sat"]] = sat
+        if np.any(sat > self._sat_samples):
+            return fault_code("force_saturated"), sat > self._sat_samples
+
+        sign = np.sign(excess)
+        strong = np.abs(excess) > self._follow_force
+        continuing = strong & (x[S["follow"]] > 0) & (sign == x[S["follow_sign"]])
+        count = np.where(continuing, x[S["follow"]] + 1.0, np.where(strong, 1.0, 0.0))
+        x[S["follow_l0"]] = np.where(continuing, x[S["follow_l0"]], z)
+        x[S["follow_sign"]] = np.where(strong, sign, 0.0)
+        x[S["follow"]] = count
+        with np.errstate(invalid="ignore"):
+            moved = sign * (z - x[S["follow_l0"]])
+            stuck = (count >= self._follow_samples) & finite & (moved <= 0.0)
+        if stuck.any():
+            return fault_code("cylinder_not_following"), stuck
+        return 0, None
+
+    # -- the stop -----------------------------------------------------------------------
+    def _fit_pose(self, q, z, good):
+        """Gauss-Newton on the good encoders with the prior ``q`` (two iterations)."""
+        q = np.array(q, dtype=float)
+        prior = q.copy()
+        for _ in range(2):
+            r, J = self._kin.residual_and_jacobian(q, np.where(good, z, 0.0))
+            Jg, rg = J[good], r[good]
+            A = Jg.T @ Jg + PRIOR_WEIGHT * np.eye(6)
+            dq = np.linalg.solve(A, -(Jg.T @ rg + PRIOR_WEIGHT * (q - prior)))
+            q = q + dq
+        return q
+
+    def _stop_measurement(self, x, z):
+        """The leg lengths the stop servoes: sane readings, the fitted pose elsewhere."""
+        S = _SLICES
+        good = np.isfinite(z) & (x[S["bad"]] < 0.5)
+        with np.errstate(invalid="ignore"):
+            good &= (z >= self._lo) & (z <= self._hi)
+        if good.all():
+            return z.copy()
+        if good.sum() >= 3:
+            x[S["q_est"]] = self._fit_pose(x[S["q_est"]], z, good)
+        ell = self._kin.residual_and_jacobian(x[S["q_est"]], np.zeros(6), False)[0]
+        return np.where(good, z, ell)
+
+    def _start_stop(self, x, z, q_hat, code, blamed, t):
+        S = _SLICES
+        x[_CODE] = code
+        legs = np.flatnonzero(blamed) if blamed is not None else []
+        x[_LEG] = float(legs[0]) if len(legs) == 1 else -1.0
+        x[_TFAULT] = t
+        x[_TMODE] = t
+        bad = np.zeros(6, dtype=bool)
+        if fault_name(code) in ENCODER_FAULTS or fault_name(code) == "estimator_coasting":
+            bad = np.asarray(blamed, dtype=bool) & (len(legs) < 6)
+        x[S["bad"]] = bad
+        if self.config.reaction == "forces_off":
+            x[_MODE] = OFF
+            return
+        x[_MODE] = HOLD
+        # the last good pose: the estimate before the fault (the estimator coasts or uses
+        # a reading that is wrong only since the detection's latency)
+        x[S["q_est"]] = q_hat if np.isfinite(q_hat).all() else x[S["q_est"]]
+        m = self._stop_measurement(x, z)
+        x[S["l_hold"]] = m
+        x[S["m_prev"]] = m
+
+    def _stop_force(self, x, z, t):
+        S, cfg, lim = _SLICES, self.config, self.limits
+        mode = int(x[_MODE])
+        if mode in (STOPPED, OFF):
+            return np.zeros(6)
+        m = self._stop_measurement(x, z)
+        rate = (m - x[S["m_prev"]]) / self.period
+        x[S["m_prev"]] = m
+        elapsed = t - x[_TMODE]
+        target = x[S["l_hold"]]
+        if mode == HOLD and elapsed >= cfg.hold_time - 1e-9:
+            x[_MODE], x[_TMODE], mode, elapsed = LOWER, t, LOWER, 0.0
+        if mode in (LOWER, RAMP):
+            # down to the stops, and through the friction onto them
+            floor = lim.stroke[0] - lim.breakaway / lim.kp
+            travel = cfg.lower_speed * (elapsed if mode == LOWER else math.inf)
+            target = np.maximum(target - travel, floor)
+            landing = float(np.max(x[S["l_hold"]] - floor)) / cfg.lower_speed + SETTLE_TIME
+            if mode == LOWER and elapsed >= landing:
+                x[_MODE], x[_TMODE], mode, elapsed = RAMP, t, RAMP, 0.0
+        force = lim.static_force + lim.kp * (target - m) - lim.kd * rate
+        if mode == RAMP:
+            scale = 1.0 - elapsed / cfg.ramp_time
+            if scale <= 0.0:
+                x[_MODE], x[_TMODE] = STOPPED, t
+                return np.zeros(6)
+            force = scale * force
+        return np.clip(force, -lim.force_limit, lim.force_limit)
+
+    # -- SampledSystem ------------------------------------------------------------------
+    def _step(self, context, x):
+        p = self._ports
+        z = np.array(p["measured_lengths"].Eval(context), dtype=float)
+        command = np.array(p["force"].Eval(context), dtype=float)
+        t = x[_K] * self.period
+        x = x.copy()
+        x[_K] += 1.0
+        if not self.config.enabled:
+            force = command
+        else:
+            if x[_MODE] == NORMAL:
+                q_hat = p["q_hat"].Eval(context)
+                code, blamed = self._detect(x, z, q_hat, p["fk_status"].Eval(context),
+                                            p["reference"].Eval(context),
+                                            p["saturated"].Eval(context))
+                if code:
+                    self._start_stop(x, z, q_hat, code, blamed, t)
+            force = command if x[_MODE] == NORMAL else self._stop_force(x, z, t)
+        if not np.isfinite(force).all():  # never send NaN: hold the last force
+            force = x[_SLICES["f_prev"]].copy()
+        x[_SLICES["f_prev"]] = force
+        status = np.array([x[_MODE], x[_CODE], x[_LEG], x[_TFAULT]])
+        return x, np.concatenate((force, status))
+
+
+def describe_status(status) -> dict:
+    """The last row of a logged ``supervisor_status`` as a JSON-ready dict."""
+    state, code, leg, t = (float(v) for v in status)
+    return {"state": STATES[int(state)] if 0 <= int(state) < len(STATES) else "unknown",
+            "fault": fault_name(code), "fault_code": int(code), "leg": int(leg),
+            "time_s": t}
