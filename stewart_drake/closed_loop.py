@@ -42,12 +42,14 @@ LOGGED = {
     "length_rates_hat": ("estimator", "length_rates_hat"),
     "q_hat": ("estimator", "q_hat"),
     "qdot_hat": ("estimator", "qdot_hat"),
+    "qddot_hat": ("estimator", "qddot_hat"),
     "fk_status": ("estimator", "fk_status"),
     "force": ("controller", "force"),
     "saturated": ("controller", "saturated"),
     "sliding_variable": ("controller", "sliding_variable"),
     "w2_norm": ("controller", "w2_norm"),
     "supervisor_status": ("supervisor", "status"),  # [state, fault code, leg, time]
+    "force_residual": ("supervisor", "force_residual"),  # N, sent - delivered (estimated)
     "applied_force": ("force_faults", "faulty_force"),  # what reaches the plant
 }
 
@@ -197,7 +199,7 @@ def add_force_path(builder, scenario: Scenario, q0, command, readings, estimator
         initial_pose=q0))
     builder.Connect(readings.GetOutputPort("faulty_lengths"),
                     supervisor.GetInputPort("measured_lengths"))
-    for port in ("q_hat", "fk_status"):
+    for port in ("q_hat", "qdot_hat", "qddot_hat", "fk_status"):
         builder.Connect(estimator.GetOutputPort(port), supervisor.GetInputPort(port))
     builder.Connect(command.GetOutputPort("reference"), supervisor.GetInputPort("reference"))
     for port in ("force", "saturated"):

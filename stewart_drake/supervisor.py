@@ -21,9 +21,10 @@ runs the detectors of :data:`FAULTS` (in that order; the first that trips is rep
                             longer than ``max_coast_time``
 ``tracking_envelope``       ``|q_hat - q_d|`` beyond ``tracking_envelope`` on an axis
 ``force_saturated``         a cylinder saturated for longer than ``max_saturation_time``
-``cylinder_not_following``  a force beyond the static load + breakaway +
-                            ``follow_force_margin`` held for ``follow_time`` while the
-                            leg did not move in its direction
+``cylinder_not_following``  the force a cylinder delivers, seen through the plate's
+                            motion, differs from the one sent by more than its
+                            breakaway friction + ``follow_force_margin`` (averaged over
+                            ``follow_time``)
 ==========================  ==========================================================
 
 On the first fault the supervisor latches it and reacts (``reaction``):
@@ -36,7 +37,8 @@ On the first fault the supervisor latches it and reacts (``reaction``):
   plate resting on the end stops.
 * ``forces_off``: every force zero from the detection on (OFF).
 
-Output ``force`` (6, N) and ``status`` (4): ``[state, fault code, leg (-1: none or not one
+Outputs ``force`` (6, N), ``force_residual`` (6, N, the averaged residual of
+:meth:`Supervisor.force_residual`) and ``status`` (4): ``[state, fault code, leg (-1: none or not one
 leg), fault time (s, -1: none)]`` with the state and code numbering of :data:`STATES` and
 :data:`FAULTS` (code 0: no fault). Thresholds not set in the scenario are derived from the
 geometry, the cylinders and the encoders in :func:`supervisor_limits` (one source of
@@ -50,7 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import require
-from .gains import leg_mass_matrix
+from .gains import leg_mass_matrix, leg_potential
 from .geometry import PlatformGeometry
 from .kinematics import fast_kinematics, jacobian
 from .nominal_model import NominalPlateModel
@@ -66,8 +68,8 @@ STATES = ("normal", "hold", "lower", "ramp", "stopped", "off")
 REACTIONS = ("controlled_stop", "forces_off")
 NORMAL, HOLD, LOWER, RAMP, STOPPED, OFF = range(6)
 #: Input ports and sizes.
-INPUTS = (("measured_lengths", 6), ("q_hat", 6), ("fk_status", 3), ("reference", 18),
-          ("force", 6), ("saturated", 6))
+INPUTS = (("measured_lengths", 6), ("q_hat", 6), ("qdot_hat", 6), ("qddot_hat", 6),
+          ("fk_status", 3), ("reference", 18), ("force", 6), ("saturated", 6))
 
 
 def fault_code(name: str) -> int:
@@ -95,8 +97,8 @@ class SupervisorConfig:
     tracking_envelope: list[float] = field(
         default_factory=lambda: [0.01, 0.01, 0.01, 0.05, 0.05, 0.05])  # m, rad
     max_saturation_time: float = 0.1  # s
-    follow_force_margin: float = 100.0  # N, over breakaway + static load
-    follow_time: float = 0.03  # s
+    follow_force_margin: float = 30.0  # N, over breakaway, on the averaged force residual
+    follow_time: float = 0.06  # s
     hold_time: float = 0.5  # s
     hold_bandwidth: float = 5.0  # Hz
     lower_speed: float = 0.05  # m/s
@@ -151,12 +153,18 @@ class SupervisorLimits:
     kd: np.ndarray  # N s/m (6)
     force_limit: float  # N
     max_acceleration: float  # m/s^2, a_max behind jump_limit
+    leg_inertia: np.ndarray  # 6x6, the legs' task-space inertia at home
+    leg_gravity: np.ndarray  # (6,), the legs' generalized weight at home
+    coulomb: np.ndarray  # N (6), nominal friction
+    viscous: np.ndarray  # N s/m (6)
+    sign_velocity: float  # m/s, smoothing of the nominal friction's sign
 
 
 def supervisor_limits(geometry: PlatformGeometry, config: SupervisorConfig,
                       sensor_resolution: float = 2.5e-6, sensor_noise_std: float = 2e-6,
                       end_stop_stiffness: float = 1e6, friction=None,
-                      period: float = SAMPLE_PERIOD) -> SupervisorLimits:
+                      period: float = SAMPLE_PERIOD,
+                      sign_velocity: float = 1e-3) -> SupervisorLimits:
     """Thresholds from the geometry, cylinders, encoders and stops (docs/supervisor.md).
 
     * ``a_max``: the largest leg acceleration all six forces at ``effort_limit`` can give,
@@ -170,6 +178,8 @@ def supervisor_limits(geometry: PlatformGeometry, config: SupervisorConfig,
       ``breakaway_ratio * coulomb``.
     * hold PD: ``kp = m w^2``, ``kd = 2 m w`` (critically damped) with ``m`` the diagonal of
       the leg-space inertia ``J^-T M J^-1`` and ``w = 2 pi hold_bandwidth``.
+    * force residual: the legs' inertia and weight at home (gains.leg_mass_matrix,
+      leg_potential) beside the plate's Eq. 1 terms; the nominal friction of the controller.
     """
     from .nominal_model import GRAVITY
     q = geometry.home_pose
@@ -194,7 +204,20 @@ def supervisor_limits(geometry: PlatformGeometry, config: SupervisorConfig,
         static_force=np.linalg.solve(J.T, plate.gravity(q)),
         breakaway=np.asarray(breakaway, dtype=float),
         leg_mass=leg_mass, kp=leg_mass * w**2, kd=2.0 * leg_mass * w,
-        force_limit=f_max, max_acceleration=a_max)
+        force_limit=f_max, max_acceleration=a_max,
+        leg_inertia=leg_mass_matrix(geometry, q), leg_gravity=_leg_gravity(geometry, q),
+        coulomb=friction.coulomb_array.copy(), viscous=friction.viscous_array.copy(),
+        sign_velocity=float(sign_velocity))
+
+
+def _leg_gravity(geometry, q, h: float = 1e-6) -> np.ndarray:
+    """``dV/dq`` of the legs' weight (gains.leg_potential) by central differences."""
+    grad = np.zeros(6)
+    for k in range(6):
+        e = np.zeros(6)
+        e[k] = h
+        grad[k] = (leg_potential(geometry, q + e) - leg_potential(geometry, q - e)) / (2 * h)
+    return grad
 
 
 def limits_for_scenario(scenario) -> SupervisorLimits:
@@ -203,18 +226,20 @@ def limits_for_scenario(scenario) -> SupervisorLimits:
     return supervisor_limits(
         scenario.geometry, scenario.supervisor, scenario.length_sensor.resolution,
         scenario.length_sensor.noise_std, scenario.plant.end_stops.stiffness,
-        scenario.controller.feed_forward.friction, scenario.estimator.period)
+        scenario.controller.feed_forward.friction, scenario.estimator.period,
+        scenario.controller.feed_forward.sign_velocity)
 
 
 # State layout (indices into the discrete state).
 _MODE, _CODE, _LEG, _TFAULT, _K, _TMODE, _FKFAIL, _COAST = range(8)
 _SLICES = {}
 _start = 8
-for _name in ("z1", "z2", "finite_run", "invalid", "frozen", "sat", "follow", "follow_sign",
-              "follow_l0", "f_prev", "bad", "l_hold", "q_est", "m_prev", "f_ramp"):
+for _name in ("z1", "z2", "finite_run", "invalid", "frozen", "sat", "residual", "f_prev",
+              "bad", "l_hold", "q_est", "m_prev"):
     _SLICES[_name] = slice(_start, _start + 6)
     _start += 6
 STATE_SIZE = _start
+_ZEROS6 = np.zeros(6)
 #: Time the set points rest at the bottom before the forces ramp down (s).
 SETTLE_TIME = 0.2
 #: Weight of the prior (the last good pose) in the fit of a pose to the good encoders.
@@ -245,12 +270,14 @@ class Supervisor(SampledSystem):
         self._declare_sampled_state(x0)
         self._declare_sampled_output("force", 6)
         self._declare_sampled_output("status", 4)
+        self._declare_sampled_output("force_residual", 6)
         lim = self.limits
         self._lo = lim.stroke[0] - lim.stroke_margin
         self._hi = lim.stroke[1] + lim.stroke_margin
         self._frozen_force = lim.breakaway + config.frozen_force_margin
+        self._residual_gain = 1.0 - math.exp(-period / config.follow_time)
         self._follow_force = lim.breakaway + config.follow_force_margin
-        self._follow_samples = max(2, int(round(config.follow_time / period)))
+        self._plate = NominalPlateModel(geometry)
         self._sat_samples = max(1, int(round(config.max_saturation_time / period)))
         self._coast_samples = max(1, int(round(config.max_coast_time / period)))
 
@@ -260,7 +287,32 @@ class Supervisor(SampledSystem):
         self.set_state(context, x)
 
     # -- detection ----------------------------------------------------------------------
-    def _detect(self, x, z, q_hat, fk, reference, saturated):
+    def force_residual(self, f, q_hat, qdot_hat, qddot_hat) -> np.ndarray:
+        """The leg forces sent minus those the plate's motion shows (N, 6)::
+
+            r = f + f_fric0(J qdot) - J^-T [(M0 + M_legs) qddot + C0 qdot + G0 + G_legs]
+
+        (Eq. 1 with the nominal friction ``f_fric0 = -(Fc tanh(v / v_s) + b v)``, the
+        estimator's ``q_hat, qdot_hat, qddot_hat``): about zero while every cylinder
+        delivers its force, the missing force of a cylinder that does not."""
+        lim = self.limits
+        J = self._kin.residual_and_jacobian(q_hat, _ZEROS6)[1]
+        M0, C0, G0 = self._plate.terms(q_hat, qdot_hat)
+        tau = (M0 + lim.leg_inertia) @ qddot_hat + C0 @ qdot_hat + G0 + lim.leg_gravity
+        v = J @ qdot_hat
+        friction = -(lim.coulomb * np.tanh(v / lim.sign_velocity) + lim.viscous * v)
+        return f + friction - np.linalg.solve(J.T, tau)
+
+    def _update_residual(self, x, q_hat, qdot_hat, qddot_hat) -> np.ndarray:
+        """The residual averaged over ``follow_time`` (first-order filter), in ``x``."""
+        S = _SLICES
+        raw = self.force_residual(x[S["f_prev"]], q_hat, qdot_hat, qddot_hat)
+        if not np.isfinite(raw).all():
+            return x[S["residual"]]
+        x[S["residual"]] += self._residual_gain * (raw - x[S["residual"]])
+        return x[S["residual"]]
+
+    def _detect(self, x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated):
         """Update the detectors' counters in ``x`` (in place); return ``(code, blamed)``:
         the first detector that trips (code 0: none) and the legs it blames (bool, 6)."""
         cfg, lim, S = self.config, self.limits, _SLICES
@@ -310,16 +362,8 @@ class Supervisor(SampledSystem):
         if np.any(sat > self._sat_samples):
             return fault_code("force_saturated"), sat > self._sat_samples
 
-        sign = np.sign(excess)
-        strong = np.abs(excess) > self._follow_force
-        continuing = strong & (x[S["follow"]] > 0) & (sign == x[S["follow_sign"]])
-        count = np.where(continuing, x[S["follow"]] + 1.0, np.where(strong, 1.0, 0.0))
-        x[S["follow_l0"]] = np.where(continuing, x[S["follow_l0"]], z)
-        x[S["follow_sign"]] = np.where(strong, sign, 0.0)
-        x[S["follow"]] = count
-        with np.errstate(invalid="ignore"):
-            moved = sign * (z - x[S["follow_l0"]])
-            stuck = (count >= self._follow_samples) & finite & (moved <= 0.0)
+        residual = self._update_residual(x, q_hat, qdot_hat, qddot_hat)
+        stuck = np.abs(residual) > self._follow_force
         if stuck.any():
             return fault_code("cylinder_not_following"), stuck
         return 0, None
@@ -392,7 +436,10 @@ class Supervisor(SampledSystem):
             landing = float(np.max(x[S["l_hold"]] - floor)) / cfg.lower_speed + SETTLE_TIME
             if mode == LOWER and elapsed >= landing:
                 x[_MODE], x[_TMODE], mode, elapsed = RAMP, t, RAMP, 0.0
-        force = lim.static_force + lim.kp * (target - m) - lim.kd * rate
+        # a bad encoder's leg: no position feedback (its fitted length cannot see the
+        # directions only it measured), the weight and damping only
+        kp = np.where(x[S["bad"]] > 0.5, 0.0, lim.kp)
+        force = lim.static_force + kp * (target - m) - lim.kd * rate
         if mode == RAMP:
             scale = 1.0 - elapsed / cfg.ramp_time
             if scale <= 0.0:
@@ -414,7 +461,9 @@ class Supervisor(SampledSystem):
         else:
             if x[_MODE] == NORMAL:
                 q_hat = p["q_hat"].Eval(context)
-                code, blamed = self._detect(x, z, q_hat, p["fk_status"].Eval(context),
+                code, blamed = self._detect(x, z, q_hat, p["qdot_hat"].Eval(context),
+                                            p["qddot_hat"].Eval(context),
+                                            p["fk_status"].Eval(context),
                                             p["reference"].Eval(context),
                                             p["saturated"].Eval(context))
                 if code:
@@ -424,7 +473,7 @@ class Supervisor(SampledSystem):
             force = x[_SLICES["f_prev"]].copy()
         x[_SLICES["f_prev"]] = force
         status = np.array([x[_MODE], x[_CODE], x[_LEG], x[_TFAULT]])
-        return x, np.concatenate((force, status))
+        return x, np.concatenate((force, status, x[_SLICES["residual"]]))
 
 
 def describe_status(status) -> dict:
