@@ -40,9 +40,9 @@ On the first fault the supervisor latches it and reacts (``reaction``):
 Outputs ``force`` (6, N), ``force_residual`` (6, N, the averaged residual of
 :meth:`Supervisor.force_residual`) and ``status`` (4): ``[state, fault code, leg (-1: none
 or not one leg), fault time (s, -1: none)]`` with the state and code numbering of
-:data:`STATES` and :data:`FAULTS` (code 0: no fault). Thresholds not set in the scenario are derived from the
-geometry, the cylinders and the encoders in :func:`supervisor_limits` (one source of
-truth; docs/supervisor.md gives the numbers).
+:data:`STATES` and :data:`FAULTS` (code 0: no fault). Thresholds not set in the scenario
+are derived from the geometry, the cylinders and the encoders in :func:`supervisor_limits`
+(one source of truth; docs/supervisor.md gives the numbers).
 """
 
 
