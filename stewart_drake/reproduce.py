@@ -92,7 +92,9 @@ class RunOutcome:
 
     @property
     def ok(self) -> bool:
-        return self.status == "completed"
+        """Completed and within the scenario's bounds (verdict.py)."""
+        return self.status == "completed" and self.summary.get("bounds", {}).get(
+            "within_bounds", True)
 
 
 @dataclass

@@ -34,7 +34,9 @@ On the first fault the supervisor latches it and reacts (``reaction``):
   leg-space PD of ``hold_bandwidth`` (critically damped on the legs' apparent mass) plus the
   nominal plate weight, for ``hold_time``; then LOWER the set points at ``lower_speed`` to
   the bottom of the stroke; then RAMP the forces to zero over ``ramp_time``: STOPPED, the
-  plate resting on the end stops.
+  plate resting on the end stops. The pose fitted to the good encoders keeps the hold
+  pose in the directions only the bad ones measured (the fit's prior is the pose at
+  detection), so a bad encoder's leg is servoed on its fitted length.
 * ``forces_off``: every force zero from the detection on (OFF).
 
 Outputs ``force`` (6, N), ``force_residual`` (6, N, the averaged residual of
@@ -235,13 +237,16 @@ _MODE, _CODE, _LEG, _TFAULT, _K, _TMODE, _FKFAIL, _COAST = range(8)
 _SLICES = {}
 _start = 8
 for _name in ("z1", "z2", "finite_run", "invalid", "frozen", "sat", "residual", "f_prev",
-              "bad", "l_hold", "q_est", "m_prev"):
+              "bad", "l_hold", "q_est", "q_prior", "m_prev"):
     _SLICES[_name] = slice(_start, _start + 6)
     _start += 6
 STATE_SIZE = _start
 _ZEROS6 = np.zeros(6)
-#: Time the set points rest at the bottom before the forces ramp down (s).
-SETTLE_TIME = 0.2
+
+#: A leg within this of the bottom of the stroke has landed (m).
+LANDED = 1e-3
+#: Time after the set points reached the bottom before the forces ramp down anyway (s).
+LANDING_TIMEOUT = 0.3
 #: Weight of the prior (the last good pose) in the fit of a pose to the good encoders.
 PRIOR_WEIGHT = 1e-4
 
@@ -369,10 +374,12 @@ class Supervisor(SampledSystem):
         return 0, None
 
     # -- the stop -----------------------------------------------------------------------
-    def _fit_pose(self, q, z, good):
-        """Gauss-Newton on the good encoders with the prior ``q`` (two iterations)."""
+    def _fit_pose(self, q, z, good, prior=None):
+        """The pose that fits the good encoders, closest to ``prior`` (default ``q``) in
+        the directions they do not see: two Gauss-Newton steps from ``q`` on
+        ``sum_good (IK_i(q) - z_i)^2 + PRIOR_WEIGHT |q - prior|^2``."""
         q = np.array(q, dtype=float)
-        prior = q.copy()
+        prior = q.copy() if prior is None else np.asarray(prior, dtype=float)
         for _ in range(2):
             r, J = self._kin.residual_and_jacobian(q, np.where(good, z, 0.0))
             Jg, rg = J[good], r[good]
@@ -390,9 +397,11 @@ class Supervisor(SampledSystem):
         if good.all():
             return z.copy()
         if good.sum() >= 3:
-            x[S["q_est"]] = self._fit_pose(x[S["q_est"]], z, good)
+            x[S["q_est"]] = self._fit_pose(x[S["q_est"]], z, good, x[S["q_prior"]])
         ell = self._kin.residual_and_jacobian(x[S["q_est"]], np.zeros(6), False)[0]
-        return np.where(good, z, ell)
+        # a fitted length beyond the stroke is wrong in the directions the good encoders
+        # do not see (a leg on its stop moves the plate there): the stop is where it is
+        return np.where(good, z, np.clip(ell, *self.limits.stroke))
 
     def _start_stop(self, x, z, q_hat, code, blamed, t):
         S = _SLICES
@@ -412,6 +421,7 @@ class Supervisor(SampledSystem):
         # the last good pose: the estimate before the fault (the estimator coasts or uses
         # a reading that is wrong only since the detection's latency)
         x[S["q_est"]] = q_hat if np.isfinite(q_hat).all() else x[S["q_est"]]
+        x[S["q_prior"]] = x[S["q_est"]]
         m = self._stop_measurement(x, z)
         x[S["l_hold"]] = m
         x[S["m_prev"]] = m
@@ -433,13 +443,13 @@ class Supervisor(SampledSystem):
             floor = lim.stroke[0] - lim.breakaway / lim.kp
             travel = cfg.lower_speed * (elapsed if mode == LOWER else math.inf)
             target = np.maximum(target - travel, floor)
-            landing = float(np.max(x[S["l_hold"]] - floor)) / cfg.lower_speed + SETTLE_TIME
-            if mode == LOWER and elapsed >= landing:
+            # landed: every set point at the bottom and every leg within 1 mm of the stop
+            # (a bad encoder's leg: its fitted length); or given up waiting
+            travel_time = float(np.max(x[S["l_hold"]] - floor)) / cfg.lower_speed
+            landed = elapsed >= travel_time and np.all(m < lim.stroke[0] + LANDED)
+            if mode == LOWER and (landed or elapsed >= travel_time + LANDING_TIMEOUT):
                 x[_MODE], x[_TMODE], mode, elapsed = RAMP, t, RAMP, 0.0
-        # a bad encoder's leg: no position feedback (its fitted length cannot see the
-        # directions only it measured), the weight and damping only
-        kp = np.where(x[S["bad"]] > 0.5, 0.0, lim.kp)
-        force = lim.static_force + kp * (target - m) - lim.kd * rate
+        force = lim.static_force + lim.kp * (target - m) - lim.kd * rate
         if mode == RAMP:
             scale = 1.0 - elapsed / cfg.ramp_time
             if scale <= 0.0:

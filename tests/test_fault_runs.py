@@ -1,0 +1,123 @@
+"""Faults injected into the closed loop (issue 9): each reference fault of fault_cases.py
+under RNTC and PIDFFC is detected (encoder faults within 30 ms), the supervisor reacts as
+configured, the plate ends at rest inside the stroke, nothing logged is NaN (but the
+injected dropout itself), and logs and status are saved. A frozen encoder and a permanent
+dropout end in a controlled stop within 5 mm of where the fault began. The fault-free
+paper experiments raise no fault."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from stewart_drake.fault_cases import CASES, Case, run_case
+from stewart_drake.faults import ENCODER_KINDS
+from stewart_drake.runner import run_scenario
+from stewart_drake.scenarios import load_scenario, paper_scenarios
+
+START, DURATION = 0.3, 1.8
+#: A quicker stop than the defaults (the same stages), so that a 1.8 s run ends on the stops.
+QUICK_STOP = dict(hold_time=0.3, lower_speed=0.2, ramp_time=0.1)
+STROKE = (0.365, 0.51)
+#: A plate at rest on the stops compresses them by its weight / stiffness (< 0.1 mm).
+STOP_COMPRESSION = 1e-3
+
+
+def check_final_rest(row):
+    assert row["nan_logs"] == []
+    assert row["final_speed_mm_s"] < 2.0 and row["final_rate_deg_s"] < 0.2
+    lo, hi = row["final_lengths_mm"]
+    assert STROKE[0] - STOP_COMPRESSION <= lo * 1e-3 and hi * 1e-3 <= STROKE[1] + \
+        STOP_COMPRESSION
+
+
+def check_saved(out_dir, row):
+    summary = json.loads((out_dir / "summary.json").read_text())
+    assert summary["status"] == "faulted"
+    first = summary["supervisor"]["first_fault"]
+    assert first["fault"] == row["fault"] and first["time_s"] == pytest.approx(row["time_s"])
+    logs = np.load(out_dir / "logs.npz")
+    assert {"supervisor_status", "applied_force", "force"} <= set(logs.files)
+
+
+def fault_case_params():
+    quick = {("frozen", "RNTC"), ("dropout", "PIDFFC"), ("force_cut", "RNTC")}
+    for case in CASES:
+        for controller in ("RNTC", "PIDFFC"):
+            marks = () if (case.kind, controller) in quick else (pytest.mark.slow,)
+            yield pytest.param(case, controller, marks=marks, id=f"{case.kind}-{controller}")
+
+
+@pytest.mark.parametrize("case, controller", fault_case_params())
+def test_fault_is_detected_and_the_platform_stopped(case, controller, tmp_path):
+    row = run_case(case, controller, START, DURATION, out_dir=tmp_path / "run", **QUICK_STOP)
+    assert row["detected"] and row["status"] == "faulted"
+    if case.kind in ENCODER_KINDS:
+        assert 0 <= row["detection_ms"] <= 30.0
+        if len(case.legs) == 1:
+            assert row["leg"] == case.legs[0]
+    else:
+        assert row["detection_ms"] >= 0
+    assert row["reaction"] == "controlled_stop" and row["final_state"] == "stopped"
+    check_final_rest(row)
+    check_saved(tmp_path / "run", row)
+
+
+@pytest.mark.parametrize("kind, controller", [
+    ("frozen", "RNTC"), pytest.param("frozen", "PIDFFC", marks=pytest.mark.slow),
+    ("dropout", "RNTC"), pytest.param("dropout", "PIDFFC", marks=pytest.mark.slow)])
+def test_frozen_and_lost_encoders_end_in_a_controlled_stop_within_5_mm(kind, controller):
+    """The supervisor's defaults: the plate held, at rest, with every joint within 5 mm of
+    where it was when the fault began (they ran away within 0.19 s before)."""
+    row = run_case(Case(kind), controller, START, START + 0.6)
+    assert row["detected"] and row["final_state"] == "hold"
+    assert row["max_offset_in_hold_mm"] < 5.0
+    assert row["hold_speed_mm_s"] < 2.0
+    assert row["nan_logs"] == []
+
+
+@pytest.mark.parametrize("controller", ["RNTC", pytest.param("PIDFFC", marks=pytest.mark.slow)])
+def test_forces_off_reaction_drops_the_plate_onto_the_stops(controller):
+    row = run_case(CASES[6], controller, START, 1.5, reaction="forces_off")
+    assert row["detected"] and row["reaction"] == "forces_off" and row["final_state"] == "off"
+    check_final_rest(row)
+
+
+def false_alarm_params():
+    for name in paper_scenarios():
+        yield pytest.param(name, None, id=name)
+    for controller in ("NCFFC", "PIDFFC", "PID"):
+        yield pytest.param("four_axis", controller, id=f"four_axis-{controller}")
+    yield pytest.param("single_axis_roll", "PID", id="single_axis_roll-PID")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, controller", false_alarm_params())
+def test_no_fault_on_the_fault_free_paper_experiments(name, controller):
+    """3 s: the 1 s fade-in and a full period of the slowest (0.5 Hz) sinusoid."""
+    scenario = load_scenario(paper_scenarios()[name])
+    scenario.duration = 3.0
+    if controller:
+        scenario.controller.kind = controller
+    result = run_scenario(scenario)
+    assert result.status == "completed", result.message
+    assert not result.summary["supervisor"]["faulted"]
+    assert result.summary["bounds"]["within_bounds"], result.summary["bounds"]
+    np.testing.assert_array_equal(result.logs["applied_force"], result.logs["force"])
+
+
+def test_out_of_bounds_run_is_flagged_and_exits_1(tmp_path):
+    """effort_limit 10 N: the plate cannot be lifted off its stops (the issue's run that
+    said `completed`). With the supervisor off, the run completes out of bounds; the CLI
+    exits 1."""
+    from stewart_drake.cli import main
+    path = tmp_path / "weak.yaml"
+    path.write_text("duration: 1.2\ngeometry: {cylinder: {effort_limit: 10.0}}\n"
+                    "supervisor: {enabled: false}\nlogging: {metrics_start: 0.5}\n")
+    out = tmp_path / "out"
+    assert main(["simulate", str(path), "--out", str(out)]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed" and not summary["bounds"]["within_bounds"]
+    assert any("max_translation_mm" in v for v in summary["bounds"]["violations"])
+    assert math.isfinite(summary["max_translation_mm"])
