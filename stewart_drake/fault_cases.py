@@ -47,7 +47,7 @@ CASES = (
     Case("bias", 0.005),
     Case("spike", 0.01, 0.003),
     Case("inconsistent", 0.02, legs=(0, 1)),
-    Case("noise", 0.001, 0.1),
+    Case("noise", 0.002, 0.1),
     Case("force_cut", duration=0.5),
     Case("force_scale", -1.0),
     Case("delay", 10, legs=(0, 1, 2, 3, 4, 5)),

@@ -24,7 +24,8 @@ runs the detectors of :data:`FAULTS` (in that order; the first that trips is rep
 ``cylinder_not_following``  the force a cylinder delivers, seen through the plate's
                             motion, differs from the one sent by more than its
                             breakaway friction + ``follow_force_margin`` (averaged over
-                            ``follow_time``)
+                            ``follow_time``, for half of ``follow_time`` in a row); that
+                            cylinder gets no force during the stop
 ==========================  ==========================================================
 
 On the first fault the supervisor latches it and reacts (``reaction``):
@@ -236,8 +237,8 @@ def limits_for_scenario(scenario) -> SupervisorLimits:
 _MODE, _CODE, _LEG, _TFAULT, _K, _TMODE, _FKFAIL, _COAST = range(8)
 _SLICES = {}
 _start = 8
-for _name in ("z1", "z2", "finite_run", "invalid", "frozen", "sat", "residual", "f_prev",
-              "bad", "l_hold", "q_est", "q_prior", "m_prev"):
+for _name in ("z1", "z2", "finite_run", "invalid", "frozen", "sat", "residual", "follow",
+              "f_prev", "bad", "dead", "l_hold", "q_est", "q_prior", "m_prev"):
     _SLICES[_name] = slice(_start, _start + 6)
     _start += 6
 STATE_SIZE = _start
@@ -282,6 +283,7 @@ class Supervisor(SampledSystem):
         self._frozen_force = lim.breakaway + config.frozen_force_margin
         self._residual_gain = 1.0 - math.exp(-period / config.follow_time)
         self._follow_force = lim.breakaway + config.follow_force_margin
+        self._follow_samples = max(1, int(round(0.5 * config.follow_time / period)))
         self._plate = NominalPlateModel(geometry)
         self._sat_samples = max(1, int(round(config.max_saturation_time / period)))
         self._coast_samples = max(1, int(round(config.max_coast_time / period)))
@@ -368,7 +370,11 @@ class Supervisor(SampledSystem):
             return fault_code("force_saturated"), sat > self._sat_samples
 
         residual = self._update_residual(x, q_hat, qdot_hat, qddot_hat)
-        stuck = np.abs(residual) > self._follow_force
+        # persistent: an encoder glitch also moves the residual (through qddot_hat) for a
+        # few samples, and is the encoder detectors' to name
+        follow = np.where(np.abs(residual) > self._follow_force, x[S["follow"]] + 1.0, 0.0)
+        x[S["follow"]] = follow
+        stuck = follow >= self._follow_samples
         if stuck.any():
             return fault_code("cylinder_not_following"), stuck
         return 0, None
@@ -414,6 +420,9 @@ class Supervisor(SampledSystem):
         if fault_name(code) in ENCODER_FAULTS or fault_name(code) == "estimator_coasting":
             bad = np.asarray(blamed, dtype=bool) & (len(legs) < 6)
         x[S["bad"]] = bad
+        # a cylinder that does not follow its force is not driven any more
+        x[S["dead"]] = np.asarray(blamed, dtype=bool) & (
+            fault_name(code) == "cylinder_not_following")
         if self.config.reaction == "forces_off":
             x[_MODE] = OFF
             return
@@ -450,6 +459,7 @@ class Supervisor(SampledSystem):
             if mode == LOWER and (landed or elapsed >= travel_time + LANDING_TIMEOUT):
                 x[_MODE], x[_TMODE], mode, elapsed = RAMP, t, RAMP, 0.0
         force = lim.static_force + lim.kp * (target - m) - lim.kd * rate
+        force[x[S["dead"]] > 0.5] = 0.0
         if mode == RAMP:
             scale = 1.0 - elapsed / cfg.ramp_time
             if scale <= 0.0:

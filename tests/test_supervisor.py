@@ -228,7 +228,8 @@ def test_saturation_longer_than_allowed(rest_force):
 def test_cylinder_not_following(rest_force):
     """Leg 3 is sent 150 N more than the rest force while the plate stays at rest: a
     cylinder that does not deliver it (the residual filter's step response crosses
-    breakaway + margin = 109 N after ln(150 / 41) * 60 ms = 78 ms, 26 samples)."""
+    breakaway + margin = 109 N after ln(150 / 41) * 60 ms = 78 ms, 26 samples, and must
+    stay above for half of follow_time, 10 samples)."""
     stepper = make(follow_time=0.06, follow_force_margin=30.0)
     lim = stepper.system.limits
     extra = np.zeros(6)
@@ -237,7 +238,7 @@ def test_cylinder_not_following(rest_force):
     k, code, leg = first_trip(run(stepper, 80, rest_force,
                                   lambda k: dict(force=rest_force + extra)))
     threshold = lim.breakaway[3] + 30.0
-    expected = 11 + math.ceil(math.log(150.0 / (150.0 - threshold)) / -math.log(
+    expected = 11 + 9 + math.ceil(math.log(150.0 / (150.0 - threshold)) / -math.log(
         math.exp(-T / 0.06)))
     assert code == fault_code("cylinder_not_following") and leg == 3
     assert abs(k - expected) <= 1
