@@ -52,11 +52,12 @@ CASES = (
     Case("force_scale", -1.0),
     Case("delay", 10, legs=(0, 1, 2, 3, 4, 5)),
 )
-#: Faults the closed loop absorbs (tracking stays within the envelope): not detected.
-ABSORBED = (
+#: Smaller variants: a bias below the jump limit (the loop absorbs it, not detectable with
+#: six encoders), half the force, a 9 ms delay.
+VARIANTS = (
     Case("bias", 0.002, expect=False),
-    Case("force_scale", 0.5, expect=False),
-    Case("delay", 3, legs=(0, 1, 2, 3, 4, 5), expect=False),
+    Case("force_scale", 0.5),
+    Case("delay", 3, legs=(0, 1, 2, 3, 4, 5)),
 )
 
 
@@ -107,7 +108,7 @@ def measure(result, start: float) -> dict:
     first = status[tripped[0]]
     row.update(fault=fault_name(first[1]), leg=int(first[2]), time_s=float(first[3]),
                detection_ms=float((first[3] - start) * 1e3),
-               reaction=scenario.supervisor.reaction)
+               reaction=result.summary["supervisor"]["reaction"])
     hold = np.flatnonzero(status[:, 0] == 1)
     points = top_points(g, logs["pose"])
     if len(hold):  # where the controlled stop held the plate, against where the fault began
@@ -154,14 +155,16 @@ def table(rows) -> str:
 def main(argv=None) -> int:
     import json
     rows = []
-    for case in CASES + ABSORBED:
+    for case in CASES + VARIANTS:
         for controller in ("RNTC", "PIDFFC"):
             rows.append(run_case(case, controller))
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     for controller in ("RNTC", "PIDFFC"):
-        for case in (CASES[1], CASES[6]):
-            row = run_case(case, controller, reaction="forces_off")
-            row["case"] += " (forces_off)"
+        for case, fields, note in ((CASES[1], dict(reaction="forces_off"), "forces_off"),
+                                   (CASES[6], dict(actuator_reaction="controlled_stop"),
+                                    "actuator_reaction: controlled_stop")):
+            row = run_case(case, controller, **fields)
+            row["case"] += f" ({note})"
             rows.append(row)
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     print(table(rows))

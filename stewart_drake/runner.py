@@ -174,6 +174,8 @@ def supervisor_verdict(summary: dict, logs: dict, scenario: Scenario, status: st
         report.update(final_state=last["state"])
         if len(tripped):
             first = describe_status(rows[tripped[0]])
+            report.update(reaction="forces_off" if first["state"] == "off"
+                          else "controlled_stop")
             report.update(faulted=True, first_fault={
                 "fault": first["fault"], "code": first["fault_code"], "leg": first["leg"],
                 "time_s": first["time_s"], "reaction_state": first["state"]})
@@ -193,7 +195,7 @@ def supervisor_verdict(summary: dict, logs: dict, scenario: Scenario, status: st
         leg = f" on leg {f['leg']}" if f["leg"] >= 0 else ""
         status = "faulted"
         message = (f"supervisor: {f['fault']}{leg} at t = {f['time_s']:.4g} s, reaction "
-                   f"{scenario.supervisor.reaction} (final state {report['final_state']})")
+                   f"{report['reaction']} (final state {report['final_state']})")
     elif violations and status == "completed":
         message = "out of bounds: " + "; ".join(violations)
     return status, message

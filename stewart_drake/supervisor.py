@@ -28,7 +28,9 @@ runs the detectors of :data:`FAULTS` (in that order; the first that trips is rep
                             cylinder gets no force during the stop
 ==========================  ==========================================================
 
-On the first fault the supervisor latches it and reacts (``reaction``):
+On the first fault the supervisor latches it and reacts (``reaction``; for
+``cylinder_not_following``, ``actuator_reaction``, by default ``forces_off``: the stop's
+forces would pass through the same broken amplifier):
 
 * ``controlled_stop``: HOLD the leg lengths read at detection (a bad encoder's leg: the
   length of the pose fitted to the good encoders, with the last good pose as prior) with a
@@ -91,6 +93,9 @@ class SupervisorConfig:
 
     enabled: bool = True
     reaction: str = "controlled_stop"  # or "forces_off"
+    # for a cylinder that does not follow its force: the stop's forces would go through
+    # the same broken amplifier (a reversed or delayed one destabilises the hold)
+    actuator_reaction: str = "forces_off"
     max_invalid_samples: int = 3
     max_fk_failures: int = 3
     max_coast_time: float = 0.015  # s
@@ -113,8 +118,9 @@ class SupervisorConfig:
     def validate(self, prefix: str = "supervisor") -> None:
         require(isinstance(self.enabled, bool), f"{prefix}.enabled", self.enabled,
                 "true or false")
-        require(self.reaction in REACTIONS, f"{prefix}.reaction", self.reaction,
-                f"one of {', '.join(REACTIONS)}")
+        for name in ("reaction", "actuator_reaction"):
+            require(getattr(self, name) in REACTIONS, f"{prefix}.{name}",
+                    getattr(self, name), f"one of {', '.join(REACTIONS)}")
         for name, lo, hi in (("max_invalid_samples", 1, 10), ("max_fk_failures", 1, 10),
                              ("frozen_samples", 2, 10)):
             value = getattr(self, name)
@@ -241,6 +247,11 @@ for _name in ("z1", "z2", "finite_run", "invalid", "frozen", "sat", "residual", 
               "f_prev", "bad", "dead", "l_hold", "q_est", "q_prior", "m_prev"):
     _SLICES[_name] = slice(_start, _start + 6)
     _start += 6
+#: Samples by which the fit's prior (the last good pose) precedes the detection: the
+#: encoder detectors' latency bound (30 ms), before which q_hat is not yet corrupted.
+PRIOR_DELAY = 10
+_SLICES["q_hist"] = slice(_start, _start + 6 * PRIOR_DELAY)  # newest first
+_start += 6 * PRIOR_DELAY
 STATE_SIZE = _start
 _ZEROS6 = np.zeros(6)
 
@@ -273,6 +284,7 @@ class Supervisor(SampledSystem):
         x0[_LEG] = -1.0
         q0 = geometry.home_pose if initial_pose is None else np.asarray(initial_pose, float)
         x0[_SLICES["q_est"]] = q0
+        x0[_SLICES["q_hist"]] = np.tile(q0, PRIOR_DELAY)
         self._declare_sampled_state(x0)
         self._declare_sampled_output("force", 6)
         self._declare_sampled_output("status", 4)
@@ -291,6 +303,7 @@ class Supervisor(SampledSystem):
     def set_initial_pose(self, context, q0) -> None:
         x = self.get_state(context)
         x[_SLICES["q_est"]] = q0
+        x[_SLICES["q_hist"]] = np.tile(q0, PRIOR_DELAY)
         self.set_state(context, x)
 
     # -- detection ----------------------------------------------------------------------
@@ -423,14 +436,16 @@ class Supervisor(SampledSystem):
         # a cylinder that does not follow its force is not driven any more
         x[S["dead"]] = np.asarray(blamed, dtype=bool) & (
             fault_name(code) == "cylinder_not_following")
-        if self.config.reaction == "forces_off":
+        reaction = self.config.actuator_reaction if fault_name(code) == \
+            "cylinder_not_following" else self.config.reaction
+        if reaction == "forces_off":
             x[_MODE] = OFF
             return
         x[_MODE] = HOLD
-        # the last good pose: the estimate before the fault (the estimator coasts or uses
-        # a reading that is wrong only since the detection's latency)
-        x[S["q_est"]] = q_hat if np.isfinite(q_hat).all() else x[S["q_est"]]
-        x[S["q_prior"]] = x[S["q_est"]]
+        # the last good pose: the estimate PRIOR_DELAY samples before the detection (the
+        # estimator has used a wrong reading at most since the detection's latency)
+        x[S["q_prior"]] = x[S["q_hist"]][-6:]
+        x[S["q_est"]] = x[S["q_prior"]]
         m = self._stop_measurement(x, z)
         x[S["l_hold"]] = m
         x[S["m_prev"]] = m
@@ -481,6 +496,9 @@ class Supervisor(SampledSystem):
         else:
             if x[_MODE] == NORMAL:
                 q_hat = p["q_hat"].Eval(context)
+                if np.isfinite(q_hat).all():
+                    hist = _SLICES["q_hist"]
+                    x[hist] = np.concatenate((q_hat, x[hist][:-6]))
                 code, blamed = self._detect(x, z, q_hat, p["qdot_hat"].Eval(context),
                                             p["qddot_hat"].Eval(context),
                                             p["fk_status"].Eval(context),

@@ -59,7 +59,11 @@ def test_fault_is_detected_and_the_platform_stopped(case, controller, tmp_path):
             assert row["leg"] == case.legs[0]
     else:
         assert row["detection_ms"] >= 0
-    assert row["reaction"] == "controlled_stop" and row["final_state"] == "stopped"
+    # a cylinder that does not follow its force: forces off (actuator_reaction), since
+    # the stop's forces would go through the broken amplifier; otherwise the stop
+    off = row["fault"] == "cylinder_not_following"
+    assert row["reaction"] == ("forces_off" if off else "controlled_stop")
+    assert row["final_state"] == ("off" if off else "stopped")
     check_final_rest(row)
     check_saved(tmp_path / "run", row)
 
@@ -79,7 +83,7 @@ def test_frozen_and_lost_encoders_end_in_a_controlled_stop_within_5_mm(kind, con
 
 @pytest.mark.parametrize("controller", ["RNTC", pytest.param("PIDFFC", marks=pytest.mark.slow)])
 def test_forces_off_reaction_drops_the_plate_onto_the_stops(controller):
-    row = run_case(CASES[6], controller, START, 1.5, reaction="forces_off")
+    row = run_case(Case("frozen"), controller, START, 1.5, reaction="forces_off")
     assert row["detected"] and row["reaction"] == "forces_off" and row["final_state"] == "off"
     check_final_rest(row)
 

@@ -242,6 +242,8 @@ def test_cylinder_not_following(rest_force):
         math.exp(-T / 0.06)))
     assert code == fault_code("cylinder_not_following") and leg == 3
     assert abs(k - expected) <= 1
+    out = stepper.step(**nominal(90, rest_force))
+    assert out["status"][0] == OFF and np.all(out["force"] == 0.0)  # actuator_reaction
     small = run(make(), 80, rest_force, lambda k: dict(force=rest_force + 0.5 * extra))
     assert first_trip(small) is None
 
