@@ -16,8 +16,11 @@ from stewart_drake.faults import ENCODER_KINDS
 from stewart_drake.runner import run_scenario
 from stewart_drake.scenarios import load_scenario, paper_scenarios
 
-START, DURATION = 0.3, 1.8
-#: A quicker stop than the defaults (the same stages), so that a 1.8 s run ends on the stops.
+START, DURATION = 0.5, 2.0
+#: With forces off the plate drops and tips onto its stops: it settles more slowly.
+FORCES_OFF_DURATION = 3.0
+FORCE_KINDS = ("force_cut", "force_scale", "delay")
+#: A quicker stop than the defaults (the same stages), so that a 2 s run ends on the stops.
 QUICK_STOP = dict(hold_time=0.3, lower_speed=0.2, ramp_time=0.1)
 STROKE = (0.365, 0.51)
 #: A plate at rest on the stops compresses them by its weight / stiffness (< 0.1 mm).
@@ -51,7 +54,8 @@ def fault_case_params():
 
 @pytest.mark.parametrize("case, controller", fault_case_params())
 def test_fault_is_detected_and_the_platform_stopped(case, controller, tmp_path):
-    row = run_case(case, controller, START, DURATION, out_dir=tmp_path / "run", **QUICK_STOP)
+    duration = FORCES_OFF_DURATION if case.kind in FORCE_KINDS else DURATION
+    row = run_case(case, controller, START, duration, out_dir=tmp_path / "run", **QUICK_STOP)
     assert row["detected"] and row["status"] == "faulted"
     if case.kind in ENCODER_KINDS:
         assert 0 <= row["detection_ms"] <= 30.0
@@ -74,7 +78,7 @@ def test_fault_is_detected_and_the_platform_stopped(case, controller, tmp_path):
 def test_frozen_and_lost_encoders_end_in_a_controlled_stop_within_5_mm(kind, controller):
     """The supervisor's defaults: the plate held, at rest, with every joint within 5 mm of
     where it was when the fault began (they ran away within 0.19 s before)."""
-    row = run_case(Case(kind), controller, START, START + 0.6)
+    row = run_case(Case(kind), controller, START, START + 0.5)
     assert row["detected"] and row["final_state"] == "hold"
     assert row["max_offset_in_hold_mm"] < 5.0
     assert row["hold_speed_mm_s"] < 2.0
@@ -83,7 +87,8 @@ def test_frozen_and_lost_encoders_end_in_a_controlled_stop_within_5_mm(kind, con
 
 @pytest.mark.parametrize("controller", ["RNTC", pytest.param("PIDFFC", marks=pytest.mark.slow)])
 def test_forces_off_reaction_drops_the_plate_onto_the_stops(controller):
-    row = run_case(Case("frozen"), controller, START, 1.5, reaction="forces_off")
+    row = run_case(Case("frozen"), controller, START, FORCES_OFF_DURATION,
+                   reaction="forces_off")
     assert row["detected"] and row["reaction"] == "forces_off" and row["final_state"] == "off"
     check_final_rest(row)
 
