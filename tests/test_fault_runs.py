@@ -17,8 +17,9 @@ from stewart_drake.runner import run_scenario
 from stewart_drake.scenarios import load_scenario, paper_scenarios
 
 START, DURATION = 0.5, 2.0
-#: With forces off the plate drops and tips onto its stops: it settles more slowly.
-FORCES_OFF_DURATION = 3.0
+#: With forces off the plate drops and tips onto its stops: it settles more slowly (a leg
+#: whose breakaway, 38 N, is below its share of the weight creeps down at ~40 mm/s).
+FORCES_OFF_DURATION = 4.5
 FORCE_KINDS = ("force_cut", "force_scale", "delay")
 #: A quicker stop than the defaults (the same stages), so that a 2 s run ends on the stops.
 QUICK_STOP = dict(hold_time=0.3, lower_speed=0.2, ramp_time=0.1)
@@ -55,7 +56,12 @@ def fault_case_params():
 @pytest.mark.parametrize("case, controller", fault_case_params())
 def test_fault_is_detected_and_the_platform_stopped(case, controller, tmp_path):
     duration = FORCES_OFF_DURATION if case.kind in FORCE_KINDS else DURATION
-    row = run_case(case, controller, START, duration, out_dir=tmp_path / "run", **QUICK_STOP)
+    stop = QUICK_STOP
+    if len(case.legs) > 1 and case.kind in ENCODER_KINDS:
+        # two bad encoders: the fitted pose leaves two directions to the prior; lowered at
+        # the default 50 mm/s (at 200 mm/s the plate was still moving at 2 s)
+        duration, stop = 3.5, {}
+    row = run_case(case, controller, START, duration, out_dir=tmp_path / "run", **stop)
     assert row["detected"] and row["status"] == "faulted"
     if case.kind in ENCODER_KINDS:
         assert 0 <= row["detection_ms"] <= 30.0
@@ -87,8 +93,7 @@ def test_frozen_and_lost_encoders_end_in_a_controlled_stop_within_5_mm(kind, con
 
 @pytest.mark.parametrize("controller", ["RNTC", pytest.param("PIDFFC", marks=pytest.mark.slow)])
 def test_forces_off_reaction_drops_the_plate_onto_the_stops(controller):
-    row = run_case(Case("frozen"), controller, START, FORCES_OFF_DURATION,
-                   reaction="forces_off")
+    row = run_case(Case("frozen"), controller, START, 3.0, reaction="forces_off")
     assert row["detected"] and row["reaction"] == "forces_off" and row["final_state"] == "off"
     check_final_rest(row)
 
