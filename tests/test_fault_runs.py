@@ -19,7 +19,7 @@ from stewart_drake.scenarios import load_scenario, paper_scenarios
 START, DURATION = 0.5, 2.0
 #: With forces off the plate drops and tips onto its stops: it settles more slowly (a leg
 #: whose breakaway, 38 N, is below its share of the weight creeps down at ~40 mm/s).
-FORCES_OFF_DURATION = 4.5
+FORCES_OFF_DURATION = 5.5
 FORCE_KINDS = ("force_cut", "force_scale", "delay")
 #: A quicker stop than the defaults (the same stages), so that a 2 s run ends on the stops.
 QUICK_STOP = dict(hold_time=0.3, lower_speed=0.2, ramp_time=0.1)
