@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import require
-from .gains import leg_mass_matrix, leg_potential
+from .gains import leg_gravity, leg_mass_matrix
 from .geometry import PlatformGeometry
 from .kinematics import fast_kinematics, jacobian
 from .nominal_model import NominalPlateModel
@@ -188,7 +188,8 @@ def supervisor_limits(geometry: PlatformGeometry, config: SupervisorConfig,
     * hold PD: ``kp = m w^2``, ``kd = 2 m w`` (critically damped) with ``m`` the diagonal of
       the leg-space inertia ``J^-T M J^-1`` and ``w = 2 pi hold_bandwidth``.
     * force residual: the legs' inertia and weight at home (gains.leg_mass_matrix,
-      leg_potential) beside the plate's Eq. 1 terms; the nominal friction of the controller.
+      leg_gravity: the plant's) beside the plate's Eq. 1 terms; the controller's nominal
+      friction.
     """
     from .nominal_model import GRAVITY
     q = geometry.home_pose
@@ -214,19 +215,9 @@ def supervisor_limits(geometry: PlatformGeometry, config: SupervisorConfig,
         breakaway=np.asarray(breakaway, dtype=float),
         leg_mass=leg_mass, kp=leg_mass * w**2, kd=2.0 * leg_mass * w,
         force_limit=f_max, max_acceleration=a_max,
-        leg_inertia=leg_mass_matrix(geometry, q), leg_gravity=_leg_gravity(geometry, q),
+        leg_inertia=leg_mass_matrix(geometry, q), leg_gravity=leg_gravity(geometry, q),
         coulomb=friction.coulomb_array.copy(), viscous=friction.viscous_array.copy(),
         sign_velocity=float(sign_velocity))
-
-
-def _leg_gravity(geometry, q, h: float = 1e-6) -> np.ndarray:
-    """``dV/dq`` of the legs' weight (gains.leg_potential) by central differences."""
-    grad = np.zeros(6)
-    for k in range(6):
-        e = np.zeros(6)
-        e[k] = h
-        grad[k] = (leg_potential(geometry, q + e) - leg_potential(geometry, q - e)) / (2 * h)
-    return grad
 
 
 def limits_for_scenario(scenario) -> SupervisorLimits:
