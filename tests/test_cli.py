@@ -138,16 +138,23 @@ def test_simulate_writes_logs_summary_and_scenario(tmp_path, capsys):
 
 def test_diverging_run_keeps_its_logs_and_status(tmp_path, capsys):
     """A Kv 100 times the paper's passes Lemma 3.1 (it is still symmetric positive definite)
-    but makes the 3 ms loop unstable: the run stops as diverged, exit code 1."""
+    but makes the 3 ms loop unstable: without the supervisor the run stops as diverged;
+    with it, the supervisor stops the platform (faulted); exit code 1 both times."""
     kv = (100 * np.array(PAPER_KV)).tolist()
-    path = write_scenario(tmp_path, dict(SHORT, controller={"kind": "NCFFC",
-                                                            "task_space": {"Kv": kv}}))
+    controller = {"kind": "NCFFC", "task_space": {"Kv": kv}}
+    path = write_scenario(tmp_path, dict(SHORT, controller=controller,
+                                         supervisor={"enabled": False}))
     out = tmp_path / "run"
     assert cli.main(["simulate", str(path), "--out", str(out)]) == 1
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "diverged" and summary["simulated_time_s"] < 1.5
     assert "diverged" in capsys.readouterr().out
     assert len(np.load(out / "logs.npz")["time"]) >= 1
+    path = write_scenario(tmp_path, dict(SHORT, controller=controller))
+    assert cli.main(["simulate", str(path), "--out", str(out)]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "faulted" and summary["supervisor"]["faulted"]
+    assert "supervisor:" in capsys.readouterr().out
 
 
 def test_diagram_dot(tmp_path, capsys):
