@@ -38,8 +38,8 @@ forces would pass through the same broken amplifier):
   nominal plate weight, for ``hold_time``; then LOWER the set points at ``lower_speed`` to
   the bottom of the stroke; then RAMP the forces to zero over ``ramp_time``: STOPPED, the
   plate resting on the end stops. The pose fitted to the good encoders keeps the hold
-  pose in the directions only the bad ones measured (the fit's prior is the pose at
-  detection), so a bad encoder's leg is servoed on its fitted length.
+  pose in the directions only the bad ones measured (the fit's prior is the estimate of
+  30 ms before the detection), so a bad encoder's leg is servoed on its fitted length.
 * ``forces_off``: every force zero from the detection on (OFF).
 
 Outputs ``force`` (6, N), ``force_residual`` (6, N, the averaged residual of
