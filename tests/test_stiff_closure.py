@@ -66,6 +66,10 @@ def frictionless_run(kind, motion, length_sensor=None):
                         plant=PlantConfig(friction=FrictionConfig(enabled=False)),
                         length_sensor=length_sensor or LengthSensorConfig(),
                         logging=LoggingConfig(metrics_start=start))
+    # The supervisor's force-residual detector expects the controllers' nominal friction;
+    # a frictionless plant differs from it by the whole friction and trips it (a true
+    # model mismatch, docs/supervisor.md). This test is about the plant's numerical modes.
+    scenario.supervisor.enabled = False
     result = run_scenario(scenario)
     assert result.status == "completed", result.message
     logs = result.logs
