@@ -1,22 +1,20 @@
-"""The reproduction report (SPEC section 7): the simulated errors beside the paper's, the
-ranking RNTC < NCFFC < PIDFFC, and a reading of where they agree and why they differ that
-is generated from the numbers (every sentence is conditional on them).
+"""The reproduction report (SPEC section 7): the simulated errors beside the paper's, and the
+paper's claims as a table of criteria (``PAPER_CLAIMS``, evaluated by ``criteria.py`` into
+rows of expected vs measured vs verdict), from which ``report.json``, ``report.md`` and the
+README's results table are rendered; the reading is one generated sentence per row.
 
 ``build(...)`` gives the JSON-ready dict of ``report.json``; ``markdown(data)`` renders
-``report.md`` from that dict alone.
+``report.md`` and ``readme_table(data)`` the README's table from that dict alone. Adding a
+claim is one more entry of ``PAPER_CLAIMS``.
 """
 
-import math
 from dataclasses import asdict
 
+from . import criteria
+from .criteria import FAILS, HOLDS, Criterion, finite
+from .criteria import fmt as _fmt
 from .gains import ControllerConfig
 
-#: Sec. 4.2, four-axis command (Figs. 11-13): (relation, bound) of the max errors.
-PAPER_FOUR_AXIS = {
-    "RNTC": {"max_translation_mm": ("<", 0.4), "max_rotation_deg": ("<", 0.3)},
-    "NCFFC": {"max_translation_mm": (">", 0.5), "max_rotation_deg": (">", 0.4)},
-    "PIDFFC": {"max_translation_mm": (">", 1.0), "max_rotation_deg": (">", 1.5)},
-}
 #: Sec. 4.1, Fig. 5: IK of the estimates vs the measured lengths, % of 435 mm.
 PAPER_FIG5_LIMIT_PERCENT = 0.1
 RANKED = ("RNTC", "NCFFC", "PIDFFC")
@@ -38,20 +36,119 @@ SIMULATION_DIFFERENCES = (
     "errors are the leg bodies and the cylinders' reflected rotor inertia (unknown to the "
     "nominal model) and the LuGre friction's Stribeck and presliding terms (unknown to the "
     "feed-forward)")
+_NAME = {"max_translation_mm": "translation", "max_rotation_deg": "rotation"}
+#: Sec. 4.2, four-axis command (Figs. 11-13): (comparison, bound) of each controller's max
+#: errors ("RNTC stays below 0.4 mm / 0.3 deg, NCFFC exceeds 0.5 mm / 0.4 deg, ...").
+_FOUR_AXIS_BOUNDS = {"RNTC": ("below", 0.4, 0.3), "NCFFC": ("above", 0.5, 0.4),
+                     "PIDFFC": ("above", 1.0, 1.5)}
+_OFFSET_NOTE = ("its largest translational error is nearly constant: an offset that a "
+                "PD-type task-space law without integral action keeps, e.g. from weight the "
+                "nominal model leaves out (the legs).")
+
+
+def _paper_claims() -> tuple:
+    claims = []
+    for e, title, source in (("four_axis", "Four-axis", "Sec. 4.2, Figs. 11-13"),
+                             ("single_axis_roll", "Single-axis roll", "Sec. 4.2, Figs. 8-10")):
+        for m, (what, _) in MEASURES.items():
+            claims.append(Criterion(
+                f"{e}.ranking.{_NAME[m]}", e, RANKED, m, "ranking",
+                f"{title}, max {what} error: RNTC < NCFFC < PIDFFC", source))
+    for c, (comparison, mm, deg) in _FOUR_AXIS_BOUNDS.items():
+        for m, bound in (("max_translation_mm", mm), ("max_rotation_deg", deg)):
+            claims.append(Criterion(
+                f"four_axis.bound.{c}.{_NAME[m]}", "four_axis", (c,), m, comparison,
+                f"Four-axis {c}, max {MEASURES[m][0]} error", "Sec. 4.2, Figs. 11-13",
+                bound=bound))
+    for m, (what, _) in MEASURES.items():
+        claims.append(Criterion(
+            f"single_axis_roll.best.{_NAME[m]}", "single_axis_roll", RANKED, m, "best",
+            f"Single-axis roll: RNTC has the smallest max {what} error",
+            "Sec. 4.2, Figs. 8-10", paper="RNTC best overall"))
+    claims.append(Criterion(
+        "single_axis_roll.roll_worse", "single_axis_roll", RANKED, "max_roll_deg", "not_best",
+        "Single-axis roll: along roll itself RNTC is slightly worse than the best of the others",
+        "Sec. 4.2, Figs. 8-10",
+        notes={FAILS: "The paper credits PIDFFC's integral action under stick-slip for its "
+                      "edge along roll (Sec. 4.2); that advantage does not show here."}))
+    claims += [
+        Criterion("fig5", "checks", ("estimator_check",), "ik_percent", "below",
+                  "Fig. 5: the IK of the estimated pose stays near the measured lengths",
+                  "Sec. 4.1, Fig. 5", bound=PAPER_FIG5_LIMIT_PERCENT),
+        Criterion("fig6", "checks", ("angular_rate_check",), "rate_error_share_percent",
+                  "below", "Fig. 6: the estimated roll rate agrees with the rate gyro",
+                  "Sec. 4.1, Fig. 6", bound=5.0, partial=15.0,
+                  paper="agrees (plot); read as RMS < 5 % of the peak rate"),
+        Criterion("fig7", "checks", ("pid_vs_pidffc",), "pid_over_pidffc_roll", "above",
+                  "Fig. 7: PID without friction feed-forward is much worse than PIDFFC",
+                  "Sec. 4.1, Fig. 7", bound=2.0, partial=1.0,
+                  paper="much worse ('drastically'); read as > 2x"),
+    ]
+    payload = "beyond the paper (diagrams/four_axis_payload.yaml)"
+    for m, (what, _) in MEASURES.items():
+        claims.append(Criterion(
+            f"four_axis_payload.rntc_vs_ncffc.{_NAME[m]}", "four_axis_payload",
+            ("RNTC", "NCFFC"), m, "ranking",
+            f"Unmodelled payload, max {what} error: RNTC's robust term puts it ahead of NCFFC",
+            payload, tie=TIE, kind="beyond the paper"))
+    claims += [
+        Criterion("four_axis_payload.integral_action", "four_axis_payload",
+                  ("PIDFFC", "RNTC"), "max_translation_mm", "ranking",
+                  "Unmodelled payload: PIDFFC's integral action removes the static load's "
+                  "offset that RNTC keeps", payload, kind="beyond the paper",
+                  notes={HOLDS: "The payload's weight is a static load: the task-space laws "
+                                "(PD plus a robust term bounded for stability at 3 ms, "
+                                "docs/robust_term.md) keep a heave offset of about "
+                                "weight / Kp_z."}),
+        Criterion("four_axis_payload_integral.improves", "four_axis_payload_integral",
+                  ("four_axis_payload_integral/RNTC", "four_axis_payload/RNTC"),
+                  "max_translation_mm", "ranking",
+                  "A task-space integral term brings RNTC's payload error down",
+                  "beyond the paper (diagrams/four_axis_payload_integral.yaml)",
+                  kind="beyond the paper"),
+    ]
+    for e in TITLES:
+        for c in ("RNTC", "NCFFC") if e != "four_axis_payload_integral" else ("RNTC",):
+            claims.append(Criterion(
+                f"{e}.offset.{c}", e, (c,), "offset_share", "above",
+                f"{c}, {TITLES[e]}: the largest translational error is a constant offset",
+                "diagnosis", bound=BIAS_RATIO, kind="diagnosis",
+                notes={HOLDS: f"{c}, {TITLES[e]}: {_OFFSET_NOTE}"}))
+    return tuple(claims)
+
+
+#: The paper's claims (and a few beyond it), one entry each.
+PAPER_CLAIMS = _paper_claims()
+
+#: Why a ranking can come out inverted: (faster, slower) pair -> the explanation added to
+#: the reading when a failed ranking row measures ``faster`` below ``slower``.
+EXPLANATIONS = {
+    ("PIDFFC", "NCFFC"): "Where PIDFFC beats a task-space controller, a likely cause is its "
+                         "integral action, which removes the friction-induced length errors "
+                         "that the PD-type NCFFC/RNTC leave (the paper notes the same effect "
+                         "at low velocity, Sec. 4.2).",
+    ("NCFFC", "RNTC"): "Where NCFFC is below RNTC: RNTC's robust term adds at most r0 / (1 - "
+                       "k3) = {robust_bound} (task-space N, N m) to NCFFC's law, so the two "
+                       "differ only a little, and where they do it is from the term's "
+                       "boundary layer, a gain of rho3^2 / ((1 - k3) eps2) = {robust_gain} on "
+                       "the sliding variable s, not from its size.",
+}
+EXPLANATIONS[("PIDFFC", "RNTC")] = EXPLANATIONS[("PIDFFC", "NCFFC")]
+
+#: Kept for the notebooks: ``{controller: {measure: (relation, bound)}}`` of Sec. 4.2.
+PAPER_FOUR_AXIS = {c: {"max_translation_mm": ("<" if k == "below" else ">", mm),
+                       "max_rotation_deg": ("<" if k == "below" else ">", deg)}
+                   for c, (k, mm, deg) in _FOUR_AXIS_BOUNDS.items()}
 
 
 def paper_bounds() -> dict:
     """``{experiment: {controller: (mm, deg)}}`` of the paper's numbers, for the bar chart."""
-    return {"four_axis": {c: tuple(v[m][1] for m in MEASURES)
-                          for c, v in PAPER_FOUR_AXIS.items()}}
-
-
-def _finite(x) -> bool:
-    return isinstance(x, (int, float)) and math.isfinite(x)
-
-
-def _fmt(x, digits: int = 3) -> str:
-    return f"{x:.{digits}g}" if _finite(x) else "n/a"
+    out = {}
+    for c in PAPER_CLAIMS:
+        if c.kind == "paper" and c.comparison in ("below", "above") and c.quantity in MEASURES:
+            pair = out.setdefault(c.experiment, {}).setdefault(c.controllers[0], [None, None])
+            pair[list(MEASURES).index(c.quantity)] = c.bound
+    return {e: {k: tuple(v) for k, v in runs.items()} for e, runs in out.items()}
 
 
 def _controller_entry(summary: dict) -> dict:
@@ -77,7 +174,7 @@ def ranking(experiment: dict) -> dict:
     out = {}
     for measure in MEASURES:
         values = {c: experiment.get(c, {}).get(measure) for c in RANKED}
-        if not all(_finite(v) for v in values.values()):
+        if not all(finite(v) for v in values.values()):
             out[measure] = {"order": None, "reproduces": None}
             continue
         order = sorted(RANKED, key=lambda c: values[c])
@@ -86,20 +183,6 @@ def ranking(experiment: dict) -> dict:
             "NCFFC_over_RNTC": values["NCFFC"] / values["RNTC"] if values["RNTC"] else None,
             "PIDFFC_over_NCFFC": (values["PIDFFC"] / values["NCFFC"]
                                   if values["NCFFC"] else None)}
-    return out
-
-
-def _paper_comparison(four_axis: dict) -> dict:
-    out = {}
-    for c, bounds in PAPER_FOUR_AXIS.items():
-        out[c] = {}
-        for measure, (relation, bound) in bounds.items():
-            value = four_axis.get(c, {}).get(measure)
-            holds = None
-            if _finite(value):
-                holds = value < bound if relation == "<" else value > bound
-            out[c][measure] = {"paper": f"{relation} {bound}", "simulated": value,
-                               "satisfies_paper_statement": holds}
     return out
 
 
@@ -115,10 +198,15 @@ def _gains_note(configs: dict[str, ControllerConfig]) -> dict:
             "pid": asdict(pid.pid)}
 
 
+def evaluate_claims(data: dict, claims=PAPER_CLAIMS) -> list:
+    """The claims' rows on ``data``'s experiments and checks."""
+    return criteria.evaluate(claims, {**data["experiments"], "checks": data["checks"]})
+
+
 def build(summaries: dict, checks: dict, controller_configs: dict, settings: dict,
-          figures: list[str]) -> dict:
+          figures: list[str], claims=PAPER_CLAIMS) -> dict:
     """``report.json``: ``summaries[experiment][controller]`` are the runs' summary.json
-    dicts (with ``status``); ``checks`` the Fig. 5-7 numbers."""
+    dicts (with ``status``); ``checks`` the Fig. 5-7 numbers; ``claims`` the criteria."""
     experiments = {e: {c: _controller_entry(s) for c, s in runs.items()}
                    for e, runs in summaries.items()}
     failed = [f"{e}/{c}" for e, runs in experiments.items() for c, r in runs.items()
@@ -126,11 +214,6 @@ def build(summaries: dict, checks: dict, controller_configs: dict, settings: dic
     data = {
         "experiments": experiments,
         "ranking": {e: ranking(runs) for e, runs in experiments.items()},
-        "paper": {"four_axis": {c: {m: f"{r} {b}" for m, (r, b) in v.items()}
-                                for c, v in PAPER_FOUR_AXIS.items()},
-                  "single_axis_roll": "RNTC best over all 6 DOF, slightly worse along roll",
-                  "estimator_check_percent": f"< {PAPER_FIG5_LIMIT_PERCENT}",
-                  "pid_vs_pidffc": "PID without friction feed-forward is much worse"},
         "checks": checks,
         "controllers": _gains_note(controller_configs),
         "settings": settings,
@@ -138,243 +221,65 @@ def build(summaries: dict, checks: dict, controller_configs: dict, settings: dic
         "all_completed": not failed,
         "failed_runs": failed,
     }
-    if "four_axis" in experiments:
-        data["paper_comparison"] = {"four_axis": _paper_comparison(experiments["four_axis"])}
-    data["reading"] = reading(data)
+    rows = evaluate_claims(data, claims)
+    data["claims"] = [row.as_dict() for row in rows]
+    data["reading"] = reading(data, rows)
     return data
 
 
 # ------------------------------------------------------------------------------------------
-# The reading: sentences chosen by the numbers
+# The reading: one sentence per claim, by its verdict
 # ------------------------------------------------------------------------------------------
-def _ranking_sentence(title: str, runs: dict, measure: str, rank: dict) -> str:
-    what, unit = MEASURES[measure]
-    values = ", ".join(f"{c} {_fmt(runs[c][measure])} {unit}" for c in RANKED)
-    if rank.get("order") is None:
-        return f"{title}, max {what} error: no ranking (a run has no result): {values}."
-    ratios = (f"NCFFC/RNTC = {_fmt(rank['NCFFC_over_RNTC'], 2)}x, "
-              f"PIDFFC/NCFFC = {_fmt(rank['PIDFFC_over_NCFFC'], 2)}x")
-    if rank["reproduces"]:
-        return (f"{title}, max {what} error: the simulation reproduces the paper's ranking "
-                f"RNTC < NCFFC < PIDFFC ({values}; {ratios}).")
-    return (f"{title}, max {what} error: the simulation does NOT reproduce the ranking "
-            f"RNTC < NCFFC < PIDFFC; its order is {' < '.join(rank['order'])} "
-            f"({values}; {ratios}).")
+def _context(data: dict) -> dict:
+    robust = data["controllers"]["robust_term"]
+    return {"robust_bound": _fmt(robust["r0"] / (1.0 - robust["k3"])),
+            "robust_gain": _fmt(robust["r0"] ** 2 / ((1 - robust["k3"]) * robust["eps2"]))}
 
 
-def _inversion_reasons(data: dict) -> list[str]:
+def _explanations(rows, context: dict) -> list[str]:
     out = []
-    for e, runs in data["experiments"].items():
-        for measure, rank in data["ranking"][e].items():
-            order = rank.get("order")
-            if not order or rank["reproduces"]:
-                continue
-            if order.index("PIDFFC") < max(order.index("RNTC"), order.index("NCFFC")):
-                out.append(
-                    f"Where PIDFFC beats a task-space controller ({TITLES[e]}, "
-                    f"{MEASURES[measure][0]}), a likely cause is its integral action, which "
-                    "removes the friction-induced length errors that the PD-type NCFFC/RNTC "
-                    "leave (the paper notes the same effect at low velocity, Sec. 4.2).")
-            if order.index("NCFFC") < order.index("RNTC"):
-                robust = data["controllers"]["robust_term"]
-                ratio = rank.get("NCFFC_over_RNTC")
-                bound = robust["r0"] / (1.0 - robust["k3"])
-                force = runs["RNTC"].get("max_force_n")
-                tie = ratio is not None and ratio > 1.0 - TIE
-                out.append(
-                    f"NCFFC below RNTC ({TITLES[e]}, {MEASURES[measure][0]}"
-                    + (f", a tie within {TIE:.0%}" if tie else f", by {_fmt(1 / ratio, 2)}x")
-                    + f"): RNTC's robust term adds at most r0 / (1 - k3) = {_fmt(bound)} "
-                    f"(task-space N, N m) to NCFFC's law, against peak cylinder forces of "
-                    f"{_fmt(force)} N"
-                    + (", so the two can differ only a little." if tie else
-                       "; the difference comes from the term's boundary layer, where it acts "
-                       f"as a gain of rho3^2 / ((1 - k3) eps2) = "
-                       f"{_fmt(robust['r0'] ** 2 / ((1 - robust['k3']) * robust['eps2']))} "
-                       "on the sliding variable s, not from its size."))
-    return list(dict.fromkeys(out))
+    for row in rows:
+        if row.criterion.comparison != "ranking" or row.verdict != FAILS:
+            continue
+        for (fast, slow), text in EXPLANATIONS.items():
+            v = row.values
+            if fast in v and slow in v and v[fast] < v[slow]:
+                out.append(text.format(**context))
+    return out
 
 
-def _paper_size_sentences(data: dict) -> list[str]:
-    comparison = data.get("paper_comparison", {}).get("four_axis")
-    if not comparison:
+def _size_note(rows) -> list[str]:
+    """Whether the simulated errors are smaller than the hardware's (Sec. 4.2's bounds)."""
+    bounds = [r for r in rows if r.criterion.id.startswith("four_axis.bound.")
+              and r.verdict in (HOLDS, FAILS)]
+    smaller = sum(r.values[r.criterion.controllers[0]] < r.criterion.bound for r in bounds)
+    if not bounds:
         return []
-    out, smaller, larger = [], [], []
-    for c, measures in comparison.items():
-        for measure, entry in measures.items():
-            value, (relation, bound) = entry["simulated"], PAPER_FOUR_AXIS[c][measure]
-            if not _finite(value):
-                continue
-            unit = MEASURES[measure][1]
-            (smaller if value < bound else larger).append(
-                f"{c} {_fmt(value)} {unit} (paper {relation} {bound} {unit})")
-    rntc = comparison["RNTC"]
-    held = [m for m in MEASURES if rntc[m]["satisfies_paper_statement"]]
-    if len(held) == len(MEASURES):
-        out.append("Four-axis RNTC meets the paper's bounds (< 0.4 mm, < 0.3 deg): "
-                   f"{_fmt(rntc['max_translation_mm']['simulated'])} mm, "
-                   f"{_fmt(rntc['max_rotation_deg']['simulated'])} deg.")
-    elif any(rntc[m]["simulated"] is not None for m in MEASURES):
-        missed = [MEASURES[m][0] for m in MEASURES if rntc[m]["satisfies_paper_statement"]
-                  is False]
-        out.append(f"Four-axis RNTC misses the paper's bound on the {' and '.join(missed)} "
-                   "error: " + ", ".join(f"{_fmt(rntc[m]['simulated'])} {MEASURES[m][1]}"
-                                          for m in MEASURES) + " against < 0.4 mm, < 0.3 deg.")
-    if smaller:
-        out.append("Below the paper's hardware values: " + "; ".join(smaller) + ".")
-    if larger:
-        out.append("At or above the paper's values: " + "; ".join(larger) + ".")
-    if len(smaller) > len(larger):
-        out.append("Most simulated errors are smaller than the hardware's, which is expected: "
-                   f"{SIMULATION_DIFFERENCES}. The ranking, not the size, is what the "
-                   "simulation can confirm.")
-    elif larger:
-        out.append("Errors at or above the hardware's point at effects the simulation "
-                   f"exaggerates or the controllers were not tuned for: {SIMULATION_DIFFERENCES}"
-                   "; the friction (LuGre with stick-slip) and the 3 ms loop with the "
-                   "tracker's lag are the main sources left.")
-    return out
+    if smaller > len(bounds) - smaller:
+        return [f"{smaller} of {len(bounds)} simulated four-axis errors are smaller than the "
+                f"paper's hardware values, which is expected: {SIMULATION_DIFFERENCES}. The "
+                "ranking, not the size, is what the simulation can confirm."]
+    return [f"{len(bounds) - smaller} of {len(bounds)} simulated four-axis errors are at or "
+            "above the paper's hardware values, pointing at effects the simulation "
+            f"exaggerates or the controllers were not tuned for: {SIMULATION_DIFFERENCES}; "
+            "the friction (LuGre with stick-slip) and the 3 ms loop with the tracker's lag "
+            "are the main sources left."]
 
 
-def _single_axis_sentences(runs: dict) -> list[str]:
-    if not all(_finite(runs.get(c, {}).get("max_translation_mm")) for c in RANKED):
-        return []
-    out = []
-    best = {m: min(RANKED, key=lambda c: runs[c][m]) for m in MEASURES}
-    if best["max_translation_mm"] == best["max_rotation_deg"] == "RNTC":
-        out.append("Single-axis roll: RNTC has the smallest max error over all 6 DOF on both "
-                   "measures, as in the paper (Figs. 8-10).")
-    else:
-        out.append("Single-axis roll: unlike the paper, RNTC is not best over all 6 DOF "
-                   f"(smallest translational error: {best['max_translation_mm']}, smallest "
-                   f"rotational error: {best['max_rotation_deg']}).")
-    roll = {c: runs[c]["per_dof"]["roll"]["max"] for c in RANKED}
-    off = {c: max(runs[c]["per_dof"][d]["max"] for d in ("pitch", "yaw")) for c in RANKED}
-    rest = min(roll[c] for c in RANKED if c != "RNTC")
-    if roll["RNTC"] > rest:
-        out.append(f"Along roll itself RNTC ({_fmt(roll['RNTC'])} deg) is worse than the best "
-                   f"of the others ({_fmt(rest)} deg), which matches the paper's 'slightly "
-                   "worse along the command direction'"
-                   + (f"; the gap is {_fmt(roll['RNTC'] / rest, 2)}x."
-                      if rest > 0 else "."))
-    else:
-        out.append(f"Along roll itself RNTC ({_fmt(roll['RNTC'])} deg) is also the best "
-                   f"(others from {_fmt(rest)} deg), unlike the paper, which found it "
-                   "slightly worse there and credits PIDFFC's integral action under "
-                   "stick-slip (Sec. 4.2); that advantage does not show in this simulation.")
-    out.append("Off-axis rotation errors (pitch, yaw) under the roll command: "
-               + ", ".join(f"{c} {_fmt(off[c])} deg" for c in RANKED) + ".")
-    return out
-
-
-def _bias_sentences(data: dict) -> list[str]:
-    """A max error that is nearly its RMS is a constant offset, not a tracking lag."""
-    out = []
-    for e, runs in data["experiments"].items():
-        for c in ("RNTC", "NCFFC"):
-            per_dof = runs.get(c, {}).get("per_dof")
-            if not per_dof:
-                continue
-            d = max(("x", "y", "z"), key=lambda k: per_dof[k]["max"])
-            peak, rms = per_dof[d]["max"], per_dof[d]["rms"]
-            if peak > 0 and rms / peak > BIAS_RATIO:
-                out.append(f"{c}, {TITLES[e]}: its largest translational error (along {d}, "
-                           f"{_fmt(peak)} mm) is nearly constant (RMS {_fmt(rms)} mm): an "
-                           "offset that a PD-type task-space law without integral action "
-                           "keeps, e.g. from weight the nominal model leaves out (the legs).")
-    return out
-
-
-def _check_sentences(checks: dict) -> list[str]:
-    out = []
-    fig5 = checks.get("estimator_check")
-    if fig5:
-        p = fig5["max_percent_of_home_length"]
-        verdict = "reproduces" if p < PAPER_FIG5_LIMIT_PERCENT else "does NOT reproduce"
-        out.append(f"Fig. 5: the IK of the estimated pose stays within {_fmt(p)} % of 435 mm "
-                   f"({_fmt(fig5['max_mm'])} mm) of the measured lengths; the simulation "
-                   f"{verdict} the paper's < 0.1 %.")
-    fig6 = checks.get("angular_rate_check")
-    if fig6:
-        roll = fig6["error_deg_s"]["roll"]
-        peak = fig6["peak_gyro_roll_rate_deg_s"]
-        share = roll["rms"] / peak * 100 if peak > 0 else math.nan
-        quality = "agrees closely with" if share < 5 else (
-            "follows" if share < 15 else "departs noticeably from")
-        out.append(f"Fig. 6: the estimated roll rate {quality} the rate gyro: error RMS "
-                   f"{_fmt(roll['rms'])} deg/s, max {_fmt(roll['max'])} deg/s, against a "
-                   f"peak rate of {_fmt(peak)} deg/s (RMS {_fmt(share, 2)} % of the peak).")
-    fig7 = checks.get("pid_vs_pidffc")
-    if fig7:
-        pid, ffc = fig7["PID"]["max_roll_deg"], fig7["PIDFFC"]["max_roll_deg"]
-        ratio = pid / ffc if ffc > 0 else math.inf
-        if ratio >= 2:
-            verdict = "much worse, as in the paper"
-        elif ratio > 1:
-            verdict = "worse, but by less than the paper's 'drastically'"
-        else:
-            verdict = "not worse, unlike the paper"
-        out.append(f"Fig. 7: PID without friction feed-forward is {verdict}: max roll error "
-                   f"{_fmt(pid)} deg against PIDFFC's {_fmt(ffc)} deg ({_fmt(ratio, 2)}x).")
-    return out
-
-
-def _payload_sentences(data: dict) -> list[str]:
-    """Beyond the paper: how much each controller degrades under the unmodelled payload."""
-    base = data["experiments"].get("four_axis", {})
-    loaded = data["experiments"].get("four_axis_payload", {})
-    measures = ("max_translation_mm", "max_rotation_deg")
-    usable = [c for c in loaded if c in base
-              and all(_finite(run.get(m)) and run.get(m) > 0
-                      for run in (base[c], loaded[c]) for m in measures)]
-    if not usable:
-        return []
-    mass = data["settings"].get("payload_mass_kg")
-    parts = [f"{c} {_fmt(loaded[c][measures[0]])} mm / {_fmt(loaded[c][measures[1]])} deg "
-             f"({_fmt(loaded[c][measures[0]] / base[c][measures[0]], 2)}x / "
-             f"{_fmt(loaded[c][measures[1]] / base[c][measures[1]], 2)}x of its unloaded "
-             "errors)" for c in usable]
-    out = [f"Beyond the paper, a {_fmt(mass)} kg payload that only the plant knows: "
-           + "; ".join(parts) + "."]
-    if "RNTC" in usable and "NCFFC" in usable:
-        verdicts = []
-        for measure, name in zip(measures, ("translation", "rotation")):
-            ratio = loaded["NCFFC"][measure] / loaded["RNTC"][measure]
-            verdicts.append(f"{name}: " + ("RNTC ahead" if ratio > 1.05 else
-                                           "NCFFC ahead" if ratio < 1 / 1.05 else "a tie")
-                            + f" (NCFFC/RNTC = {_fmt(ratio, 2)}x)")
-        out.append("Under the payload, RNTC against NCFFC, " + "; ".join(verdicts) + ".")
-    if "PIDFFC" in usable and "RNTC" in usable and (
-            loaded["PIDFFC"][measures[0]] < loaded["RNTC"][measures[0]]):
-        out.append("The payload's weight is a static load: PIDFFC's integral action removes "
-                   "its offset, while the task-space laws (PD plus a robust term bounded for "
-                   "stability at 3 ms, docs/robust_term.md) keep a heave offset of about "
-                   "weight / Kp_z.")
-    integral = data["experiments"].get("four_axis_payload_integral", {}).get("RNTC", {})
-    if "RNTC" in usable and all(_finite(integral.get(m)) for m in measures):
-        before, after = loaded["RNTC"], integral
-        out.append(f"With a task-space integral term added to RNTC (diagrams/"
-                   f"four_axis_payload_integral.yaml), the payload run's errors go from "
-                   f"{_fmt(before[measures[0]])} mm / {_fmt(before[measures[1]])} deg to "
-                   f"{_fmt(after[measures[0]])} mm / {_fmt(after[measures[1]])} deg.")
-    return out
-
-
-def reading(data: dict) -> list[str]:
-    """The report's reading, one sentence per finding, from ``data`` alone."""
-    out = []
-    for e in ("four_axis", "single_axis_roll"):
-        if e in data["experiments"]:
-            for measure, rank in data["ranking"][e].items():
-                title = TITLES[e][0].upper() + TITLES[e][1:]
-                out.append(_ranking_sentence(title, data["experiments"][e], measure, rank))
-    out += _paper_size_sentences(data)
-    if "single_axis_roll" in data["experiments"]:
-        out += _single_axis_sentences(data["experiments"]["single_axis_roll"])
-    out += _inversion_reasons(data)
-    out += _bias_sentences(data)
-    out += _check_sentences(data["checks"])
-    out += _payload_sentences(data)
+def reading(data: dict, rows=None) -> list[str]:
+    """The report's reading from ``data`` alone: one sentence per claim (its note, if any),
+    the explanations of inverted rankings, the size of the errors, the failed runs."""
+    rows = evaluate_claims(data) if rows is None else rows
+    context = _context(data)
+    shown = [r for r in rows if r.criterion.kind != "diagnosis" or r.verdict == HOLDS]
+    out = [s for r in shown for s in criteria.sentence(r, context)
+           if r.criterion.kind != "diagnosis"] + [
+        r.criterion.notes[HOLDS] for r in shown if r.criterion.kind == "diagnosis"]
+    out += list(dict.fromkeys(_explanations(rows, context)))
+    out += _size_note(rows)
+    if "payload_mass_kg" in data["settings"]:
+        out.append(f"The payload runs carry {_fmt(data['settings']['payload_mass_kg'])} kg "
+                   "that only the plant knows.")
     if data["failed_runs"]:
         out.append("Runs that did not complete (their numbers cover only what was logged): "
                    + ", ".join(data["failed_runs"]) + ".")
@@ -384,12 +289,17 @@ def reading(data: dict) -> list[str]:
 # ------------------------------------------------------------------------------------------
 # report.md
 # ------------------------------------------------------------------------------------------
-def _paper_cell(experiment: str, controller: str, measure: str) -> str:
-    if experiment == "four_axis" and controller in PAPER_FOUR_AXIS:
-        relation, bound = PAPER_FOUR_AXIS[controller][measure]
-        return f"{relation} {bound}"
-    if experiment == "single_axis_roll" and controller == "RNTC":
-        return "best overall"
+def _paper_cell(experiment: str, controller: str, measure: str,
+                claims=PAPER_CLAIMS) -> str:
+    """The paper's value of one table cell, from the claims: a bound or 'best overall'."""
+    for c in claims:
+        if (c.kind, c.experiment, c.quantity, c.controllers[0]) != (
+                "paper", experiment, measure, controller):
+            continue
+        if c.comparison in ("below", "above"):
+            return f"{'<' if c.comparison == 'below' else '>'} {c.bound}"
+        if c.comparison == "best":
+            return "best overall"
     return "-"
 
 
@@ -448,6 +358,7 @@ def markdown(data: dict) -> str:
         f"{data['settings']['jobs']} process(es).", "",
         "## Maximum tracking errors", "", results_table(data), "",
         "## Estimation and PID checks", "", _checks_table(data["checks"]), "",
+        "## The paper's claims", "", claims_table(data), "",
         "## Reading", "", *[f"- {s}" for s in data["reading"]], "",
         "## Controller settings", "", *[f"- {t}" for t in tuned], "",
         "## Figures", "", *[f"- [{name}]({name})" for name in data["figures"]],
@@ -456,3 +367,58 @@ def markdown(data: dict) -> str:
         parts += ["", f"Meshcat replay of the four-axis RNTC run: [{data['html_replay']}]"
                       f"({data['html_replay']})"]
     return "\n".join(parts) + "\n"
+
+
+def claims_table(data: dict) -> str:
+    """The claims' rows of ``data`` (report.json's ``claims``) as a Markdown table."""
+    lines = ["| claim | expected | measured | verdict | source |",
+             "| --- | --- | --- | --- | --- |"]
+    for row in data["claims"]:
+        verdict = f"**{row['verdict']}**" if row["verdict"] == FAILS else row["verdict"]
+        lines.append(f"| {row['id']} | {row['paper']} | {row['measured']} | {verdict} "
+                     f"| {row['source']} |")
+    return "\n".join(lines)
+
+
+README_TITLES = {"four_axis": "four-axis (Figs. 11-13)",
+                 "single_axis_roll": "single-axis roll (Figs. 8-10)",
+                 "four_axis_payload": "four-axis + unmodelled {mass} kg payload (beyond the "
+                                      "paper)",
+                 "four_axis_payload_integral": "the same, RNTC + a task-space integral term "
+                                               "(beyond the paper)"}
+
+
+def readme_table(data: dict) -> str:
+    """The README's results table (max errors beside the paper's values), from ``data``."""
+    lines = ["| experiment | controller | max transl. (mm) | paper | max rot. (deg) | paper |",
+             "| --- | --- | ---: | ---: | ---: | ---: |"]
+    mass = _fmt(data["settings"].get("payload_mass_kg"))
+    for e in README_TITLES:
+        for i, (c, r) in enumerate(data["experiments"].get(e, {}).items()):
+            cells = [README_TITLES[e].format(mass=mass) if i == 0 else "", c]
+            for m in MEASURES:
+                paper = _paper_cell(e, c, m)
+                cells += [_fmt(r[m]), {"-": "", "best overall": "best"}.get(paper, paper)]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+README_BEGIN = "<!-- results table: generated by `python -m stewart_drake.report` -->"
+README_END = "<!-- end of the results table -->"
+
+
+def update_readme(readme_path, report_json_path) -> None:
+    """Replace the README's results table with ``readme_table`` of a ``report.json``."""
+    import json
+    from pathlib import Path
+    readme = Path(readme_path).read_text()
+    data = json.loads(Path(report_json_path).read_text())
+    head, rest = readme.split(README_BEGIN)
+    _, tail = rest.split(README_END)
+    Path(readme_path).write_text(f"{head}{README_BEGIN}\n{readme_table(data)}\n{README_END}"
+                                 f"{tail}")
+
+
+if __name__ == "__main__":  # python -m stewart_drake.report README.md report.json
+    import sys
+    update_readme(*sys.argv[1:3])

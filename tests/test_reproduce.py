@@ -109,14 +109,14 @@ def test_reading_states_a_reproduced_ranking_and_its_ratios():
     assert data["ranking"]["four_axis"]["max_translation_mm"]["NCFFC_over_RNTC"] == \
         pytest.approx(2.0)
     text = " ".join(data["reading"])
-    assert "four-axis (Figs. 11-13), max translational error: the simulation reproduces" \
-        in text.replace("Four-axis", "four-axis")
+    assert "Four-axis, max translational error: RNTC < NCFFC < PIDFFC: holds" in text
     assert "NCFFC/RNTC = 2x" in text and "does NOT" not in text
-    assert "Four-axis RNTC meets the paper's bounds" in text
-    assert "matches the paper's 'slightly worse along the command direction'" in text
-    comparison = data["paper_comparison"]["four_axis"]
-    assert all(m["satisfies_paper_statement"] for c in comparison.values()
-               for m in c.values())
+    assert "Four-axis RNTC, max translational error: holds (0.3 mm; expected < 0.4 mm" in text
+    assert "along roll itself RNTC is slightly worse than the best of the others: holds" \
+        in text
+    verdicts = {r["id"]: r["verdict"] for r in data["claims"]}
+    assert all(verdicts[f"four_axis.bound.{c}.{m}"] == "holds" for c in report.RANKED
+               for m in ("translation", "rotation"))
 
 
 def test_reading_states_a_broken_ranking_and_a_missed_bound():
@@ -126,10 +126,11 @@ def test_reading_states_a_broken_ranking_and_a_missed_bound():
     rank = data["ranking"]["four_axis"]["max_translation_mm"]
     assert rank["reproduces"] is False and rank["order"] == ["PIDFFC", "NCFFC", "RNTC"]
     text = " ".join(data["reading"])
-    assert "does NOT reproduce" in text and "PIDFFC < NCFFC < RNTC" in text
-    assert "Four-axis RNTC misses the paper's bound on the translational error" in text
+    assert "RNTC < NCFFC < PIDFFC: does NOT hold (PIDFFC < NCFFC < RNTC" in text
+    assert "Four-axis RNTC, max translational error: does NOT hold (0.7 mm" in text
     assert "integral action" in text  # PIDFFC ahead of a task-space law
-    assert "also the best" in text  # RNTC best along roll, unlike the paper
+    # RNTC best along roll, unlike the paper
+    assert "slightly worse than the best of the others: does NOT hold" in text
 
 
 FAILED = {"status": "failed"}  # what a run that raised leaves: no metrics at all
