@@ -60,15 +60,16 @@ def _package_version() -> str:
         return "unknown"
 
 
-def _resolve_scenario(name: str) -> Path:
-    """A path, or the name of a paper scenario in diagrams/ (e.g. ``four_axis``)."""
+def _resolve_scenario(name: str) -> tuple[Path, str | None]:
+    """``(file, child name)``: a scenario file, or the name of a paper scenario in the
+    library diagrams/scenarios.yaml (e.g. ``four_axis``)."""
     from .scenarios import paper_scenarios
     path = Path(name)
     if path.is_file():
-        return path
+        return path, None
     known = paper_scenarios()
     if name in known:
-        return known[name]
+        return known[name], name
     raise ConfigurationError(f"scenario file {name!r} is invalid: no such file "
                              f"(paper scenarios: {', '.join(known)})")
 
@@ -109,6 +110,15 @@ def _add_run_length(parser) -> None:
                              "logging.metrics_start (must stay below the duration)")
 
 
+def _add_set(parser) -> None:
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        dest="overrides",
+                        help="override one scenario field before validation (repeatable; "
+                             "dotted key, YAML value), e.g. --set controller.robust.r0=5 "
+                             "--set plant.friction.enabled=false "
+                             "--set command.sinusoids[0].amplitude=3")
+
+
 def _error_table(summary: dict) -> str:
     from .metrics import DOF
     tracking = summary.get("tracking")
@@ -126,14 +136,23 @@ def _error_table(summary: dict) -> str:
 # ------------------------------------------------------------------------------------------
 # subcommands
 # ------------------------------------------------------------------------------------------
+def _convenience_overrides(args) -> list[str]:
+    """--controller, --duration and --metrics-start as the --set items they stand for
+    (applied after the explicit --set items)."""
+    out = []
+    for option, key in (("controller", "controller.kind"), ("duration", "duration"),
+                        ("metrics_start", "logging.metrics_start")):
+        value = getattr(args, option, None)
+        if value is not None:
+            out.append(f"{key}={value}")
+    return out
+
+
 def _load(args):
-    from .reproduce import apply_overrides
     from .scenarios import load_scenario
-    path = _resolve_scenario(args.scenario)
-    scenario = load_scenario(path)
-    return path, apply_overrides(scenario, getattr(args, "controller", None),
-                                 getattr(args, "duration", None),
-                                 getattr(args, "metrics_start", None))
+    path, child = _resolve_scenario(args.scenario)
+    overrides = list(getattr(args, "overrides", [])) + _convenience_overrides(args)
+    return path, load_scenario(path, child_name=child, overrides=overrides)
 
 
 def cmd_validate(args) -> int:
@@ -185,7 +204,7 @@ def cmd_reproduce(args) -> int:
 
     result = reproduce(args.out, jobs=args.jobs, duration=args.duration,
                        metrics_start=args.metrics_start, html_replay=not args.no_html,
-                       on_run_done=done)
+                       on_run_done=done, overrides=tuple(args.overrides))
     bar.close()
     from .report import results_table
     print(results_table(result.report))
@@ -201,8 +220,11 @@ def cmd_diagram(args) -> int:
 
     from .closed_loop import build_closed_loop
     from .scenarios import load_scenario
-    scenario = load_scenario(_resolve_scenario(args.scenario)) if args.scenario else \
-        load_scenario(text="{}")
+    if args.scenario:
+        path, child = _resolve_scenario(args.scenario)
+        scenario = load_scenario(path, child_name=child)
+    else:
+        scenario = load_scenario(text="{}")
     targets = [Path(args.out)] if args.out else [DIAGRAM_OUT, DIAGRAM_OUT.with_suffix(".png")]
     for target in targets:
         if target.suffix not in (".svg", ".png", ".dot"):
@@ -240,13 +262,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("simulate", help="run one scenario file and save its results",
-                       description="Run one scenario (a YAML file, or the name of one in "
-                                   "diagrams/) and write logs.npz, summary.json and "
-                                   "scenario.yaml into the output folder.")
+                       description="Run one scenario (a YAML file, or the name of a paper "
+                                   "scenario of diagrams/scenarios.yaml) and write "
+                                   "logs.npz, summary.json and scenario.yaml into the "
+                                   "output folder.")
     p.add_argument("scenario", metavar="SCENARIO", help="scenario file or paper scenario name")
     p.add_argument("--controller", choices=CONTROLLER_KINDS,
                    help="controller kind instead of the scenario's (its gains are kept)")
     _add_run_length(p)
+    _add_set(p)
     p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat")
     p.add_argument("--html", action="store_true",
                    help="also save a self-contained Meshcat replay (replay.html)")
@@ -266,6 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=_jobs, metavar="N",
                    help="parallel processes (default: the number of CPUs)")
     _add_run_length(p)
+    _add_set(p)
     p.add_argument("--no-html", action="store_true",
                    help="skip the Meshcat replay of the four-axis RNTC run")
     p.set_defaults(func=cmd_reproduce)
@@ -284,6 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", metavar="SCENARIO", help="scenario file or paper scenario name")
     p.add_argument("--controller", choices=CONTROLLER_KINDS)
     _add_run_length(p)
+    _add_set(p)
     p.set_defaults(func=cmd_validate)
     return parser
 

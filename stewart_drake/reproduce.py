@@ -33,7 +33,7 @@ from .gains import CONTROLLER_KINDS
 from .kinematics import body_angular_velocity, inverse_kinematics
 from .metrics import tracking_error
 from .runner import check_output_dir, run_scenario
-from .scenarios import SCENARIO_DIR, Scenario, load_scenario
+from .scenarios import Scenario, load_paper_scenario
 
 EXPERIMENTS = ("single_axis_roll", "four_axis", "four_axis_payload")
 #: Beyond the paper: (scenario file, controller) runs that only one controller makes sense
@@ -69,14 +69,20 @@ class RunSpec:
     duration: float | None = None
     metrics_start: float | None = None
     html_replay: bool = False
+    overrides: tuple = ()  # KEY=VALUE strings (stewart_drake.overrides), for every run
 
     @property
     def key(self) -> str:
         return f"{self.experiment}_{self.controller}"
 
     def scenario(self) -> Scenario:
-        return apply_overrides(load_scenario(SCENARIO_DIR / f"{self.experiment}.yaml"),
-                               self.controller, self.duration, self.metrics_start)
+        """The paper scenario with the run's overrides, its controller kind (gains kept) and
+        run length applied, then validated."""
+        items = [*self.overrides, f"controller.kind={self.controller}"]
+        items += [f"duration={self.duration}"] if self.duration is not None else []
+        items += [f"logging.metrics_start={self.metrics_start}"] \
+            if self.metrics_start is not None else []
+        return load_paper_scenario(self.experiment, items)
 
 
 @dataclass
@@ -112,12 +118,12 @@ class Reproduction:
 
 
 def plan(duration: float | None = None, metrics_start: float | None = None,
-         html_replay: bool = True) -> list[RunSpec]:
+         html_replay: bool = True, overrides: tuple = ()) -> list[RunSpec]:
     """Every run of the main job: the experiments (last first) under each controller, then
     the extension runs."""
     pairs = [(e, c) for e in reversed(EXPERIMENTS) for c in CONTROLLER_KINDS]
-    return [RunSpec(e, c, duration, metrics_start, html_replay and (e, c) == HTML_REPLAY_RUN)
-            for e, c in pairs + list(EXTENSION_RUNS)]
+    return [RunSpec(e, c, duration, metrics_start, html_replay and (e, c) == HTML_REPLAY_RUN,
+                    tuple(overrides)) for e, c in pairs + list(EXTENSION_RUNS)]
 
 
 def run_one(spec: RunSpec, runs_dir) -> RunOutcome:
@@ -272,12 +278,12 @@ def _value(run: RunOutcome | None, key: str) -> float:
 
 def reproduce(out_dir=DEFAULT_OUT, jobs: int | None = None, duration: float | None = None,
               metrics_start: float | None = None, html_replay: bool = True,
-              on_run_done=None) -> Reproduction:
+              on_run_done=None, overrides: tuple = ()) -> Reproduction:
     """Run the main job into ``out_dir`` (see the module docstring). Raises
     ConfigurationError before writing anything if an override is invalid."""
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
     require(isinstance(jobs, int) and jobs >= 1, "--jobs", jobs, "an integer >= 1")
-    specs = plan(duration, metrics_start, html_replay)
+    specs = plan(duration, metrics_start, html_replay, overrides)
     scenarios = {spec.key: spec.scenario() for spec in specs}  # validate every run first
     out_dir = check_output_dir(out_dir)
     out_dir.mkdir(exist_ok=True)

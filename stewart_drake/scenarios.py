@@ -2,7 +2,10 @@
 ``yaml_load_typed`` (unknown keys and wrong types are refused, naming the key).
 
 A scenario file only lists what differs from the defaults (the paper's platform, sensors,
-estimator and RNTC gains); ``diagrams/*.yaml`` holds one per paper experiment.
+estimator and RNTC gains). The paper's experiments are the named children of one scenario
+library, ``diagrams/scenarios.yaml`` (:func:`load_paper_scenario`, loaded with
+``yaml_load_typed(..., child_name=...)`` as Drake's ``hardware_sim`` does); ``--set
+KEY=VALUE`` overrides (:mod:`.overrides`) apply before the validation.
 """
 
 import dataclasses
@@ -24,8 +27,11 @@ from .plant import PlantConfig, default_simulator_config
 from .sampled import SAMPLE_PERIOD
 from .sensors import LengthSensorConfig, RateGyroConfig
 
-#: Where the paper's experiments live (the repository's diagrams/ folder).
-SCENARIO_DIR = Path(__file__).resolve().parent / "data" / "diagrams"  # -> ../diagrams
+#: Where the paper's experiments live: the package's copy of the repository's diagrams/
+#: folder (setup.py copies it in at build time; see stewart_drake/data.py).
+SCENARIO_DIR = Path(__file__).resolve().parent / "data" / "diagrams"
+#: The scenario library: one named child per paper experiment.
+SCENARIO_LIBRARY = SCENARIO_DIR / "scenarios.yaml"
 
 
 @dataclass
@@ -100,8 +106,12 @@ def _integration_schemes():
     return GetIntegrationSchemes()
 
 
-def load_scenario(path=None, text: str | None = None) -> Scenario:
+def load_scenario(path=None, text: str | None = None, child_name: str | None = None,
+                  overrides=()) -> Scenario:
     """Load and validate a scenario file (or YAML ``text``); missing keys keep defaults.
+    ``child_name``: the scenario of that name in a scenario library (a file of named
+    scenarios); ``overrides``: ``KEY=VALUE`` strings (:mod:`.overrides`), applied before
+    the validation.
 
     A missing file, a YAML syntax error, an unknown key, a wrong type or a value out of
     range raises :class:`ConfigurationError` with one line that names it (the dotted key,
@@ -118,7 +128,7 @@ def load_scenario(path=None, text: str | None = None) -> Scenario:
         except (OSError, UnicodeDecodeError) as error:
             raise ConfigurationError(f"{where} is invalid: cannot be read ({error})") from None
     try:
-        scenario = _load_typed(text or "{}")
+        scenario = _load_typed(text or "{}", child_name)
     except ConfigurationError:
         raise
     except yaml.YAMLError as error:
@@ -128,20 +138,47 @@ def load_scenario(path=None, text: str | None = None) -> Scenario:
         raise ConfigurationError(f"{where} is invalid: YAML syntax error{at}: {problem}") \
             from None
     except (RuntimeError, ValueError, TypeError, AssertionError, AttributeError) as error:
-        raise ConfigurationError(f"{where} is invalid: {_explain(text, error)}") from None
+        raise ConfigurationError(f"{where} is invalid: {_explain(text, error, child_name)}") \
+            from None
+    if overrides:
+        from .overrides import apply
+        scenario = apply(scenario, overrides)
     scenario.validate()
     return scenario
 
 
-def _load_typed(text: str) -> Scenario:
-    return yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
+def load_paper_scenario(name: str, overrides=()) -> Scenario:
+    """The paper's experiment ``name`` (a child of ``diagrams/scenarios.yaml``), with
+    ``overrides`` applied, validated."""
+    known = paper_scenarios()
+    if name not in known:
+        raise ConfigurationError(f"scenario {name!r} is invalid: no such paper scenario "
+                                 f"(paper scenarios: {', '.join(known)})")
+    return load_scenario(known[name], child_name=name, overrides=overrides)
+
+
+def _load_typed(text: str, child_name: str | None = None) -> Scenario:
+    if child_name is not None:
+        names = library_names(text)
+        if child_name not in names:
+            raise ConfigurationError(f"scenario {child_name!r} is invalid: not in this "
+                                     f"library (its scenarios: {', '.join(names)})")
+    return yaml_load_typed(schema=Scenario, data=text, child_name=child_name,
+                           defaults=Scenario())
+
+
+def library_names(text: str) -> list[str]:
+    """The names of the scenarios of a library's YAML ``text``."""
+    data = yaml.safe_load(text)
+    return [k for k, v in data.items() if isinstance(v, dict)] if isinstance(data, dict) \
+        else []
 
 
 def _one_line(error: Exception) -> str:
     return " ".join(str(error).split()) or type(error).__name__
 
 
-def _explain(text: str, error: Exception) -> str:
+def _explain(text: str, error: Exception, child_name: str | None = None) -> str:
     """Drake's message for a refused scenario, prefixed with the key it is about.
 
     Drake names unknown keys but not their parents, and a wrong type only by its value
@@ -152,6 +189,8 @@ def _explain(text: str, error: Exception) -> str:
         data = yaml.safe_load(text)
     except yaml.YAMLError:
         return _one_line(error)
+    if child_name is not None and isinstance(data, dict):
+        data = data.get(child_name)
     if not isinstance(data, dict):
         return f"the top level must be a mapping of scenario keys, not {type(data).__name__}"
     found = _find_refused_entry(data, Scenario, "", lambda value: value)
@@ -209,5 +248,7 @@ def dump_scenario(scenario: Scenario) -> str:
 
 
 def paper_scenarios() -> dict[str, Path]:
-    """The scenario files of the paper's experiments, by name."""
-    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.yaml"))}
+    """The paper's experiments by name -> the library file that holds each (load one with
+    :func:`load_paper_scenario`, or ``load_scenario(path, child_name=name)``)."""
+    return {name: SCENARIO_LIBRARY for name in library_names(SCENARIO_LIBRARY.read_text())}
+

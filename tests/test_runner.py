@@ -17,7 +17,15 @@ from stewart_drake.commands import four_axis_command
 from stewart_drake.estimator import PoseEstimator
 from stewart_drake.runner import RunResult, run_scenario, save_results
 from stewart_drake.sampled import SAMPLE_PERIOD
-from stewart_drake.scenarios import LoggingConfig, Scenario, load_scenario
+from stewart_drake.scenarios import (
+    LoggingConfig,
+    Scenario,
+    dump_scenario,
+    library_names,
+    load_paper_scenario,
+    load_scenario,
+    paper_scenarios,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -183,19 +191,21 @@ def test_failed_run_keeps_the_logs_up_to_the_failure(tmp_path, monkeypatch):
 
 
 # --------------------------------------------------------------------------------------
-# Every scenario file in diagrams/
+# Every scenario of the library diagrams/scenarios.yaml
 # --------------------------------------------------------------------------------------
-SCENARIO_FILES = sorted((REPO / "diagrams").glob("*.yaml"))
+LIBRARY = REPO / "diagrams" / "scenarios.yaml"
+PAPER = ("default", "four_axis", "four_axis_payload", "four_axis_payload_integral",
+         "single_axis_roll", "estimator_check", "angular_rate_check", "pid_vs_pidffc")
 
 
 def test_the_paper_scenarios_are_there():
-    assert {p.stem for p in SCENARIO_FILES} >= {
-        "default", "four_axis", "four_axis_payload", "single_axis_roll", "estimator_check",
-        "angular_rate_check", "pid_vs_pidffc"}
+    assert set(library_names(LIBRARY.read_text())) >= set(PAPER)
+    assert set(paper_scenarios()) >= set(PAPER)
 
 
-@pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.stem)
-def test_scenario_file_loads_and_validates(path):
-    scenario = load_scenario(path)
+@pytest.mark.parametrize("name", PAPER)
+def test_paper_scenario_loads_and_validates(name):
+    scenario = load_scenario(LIBRARY, child_name=name)
+    assert scenario.name == name
     scenario.validate()
-    assert scenario.name == path.stem
+    assert dump_scenario(load_paper_scenario(name)) == dump_scenario(scenario)
