@@ -18,17 +18,17 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from .errors import require
 from .geometry import PlatformGeometry
 from .kinematics import rpy_from_rotation
+from .resources import data_dir
 
-#: models/stewart_platform.sdf (stewart_drake/data/models links to the top-level folder, so
-#: installed packages carry it too).
-REPO_MODEL_PATH = Path(__file__).resolve().parent / "data" / "models" / "stewart_platform.sdf"
+#: models/stewart_platform.sdf: the repository's, or the copy a wheel installs
+#: (stewart_drake/resources.py).
+REPO_MODEL_PATH = data_dir("models") / "stewart_platform.sdf"
 MODEL_NAME = "stewart_platform"
 CLOSURES = ("bushing", "ball_constraint")
 

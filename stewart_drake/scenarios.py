@@ -24,12 +24,13 @@ from .estimator import EstimatorConfig
 from .gains import ControllerConfig
 from .geometry import PlatformGeometry
 from .plant import PlantConfig, default_simulator_config
+from .resources import data_dir
 from .sampled import SAMPLE_PERIOD
 from .sensors import LengthSensorConfig, RateGyroConfig
 
-#: Where the paper's experiments live: the package's copy of the repository's diagrams/
-#: folder (setup.py copies it in at build time; see stewart_drake/data.py).
-SCENARIO_DIR = Path(__file__).resolve().parent / "data" / "diagrams"
+#: Where the paper's experiments live: the repository's diagrams/ folder, or the copy a
+#: wheel installs (stewart_drake/resources.py).
+SCENARIO_DIR = data_dir("diagrams")
 #: The scenario library: one named child per paper experiment.
 SCENARIO_LIBRARY = SCENARIO_DIR / "scenarios.yaml"
 

@@ -1,0 +1,76 @@
+"""A wheel built from the repository carries the scenario library and the model file as
+regular files (no symbolic links), and once installed in a fresh venv outside the checkout
+the command runs a paper scenario by name."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
+
+
+def _run(argv, cwd, env=None, timeout=600):
+    done = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+    assert done.returncode == 0, f"{argv}: {done.stdout[-2000:]}\n{done.stderr[-3000:]}"
+    return done
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    root = tmp_path_factory.mktemp("wheel")
+    # Build from a copy of the tracked sources, so the checkout gets no build/ folder.
+    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True,
+                             text=True, check=True).stdout.split("\0")
+    source = root / "source"
+    for name in filter(None, tracked):
+        if (REPO / name).is_file():
+            (source / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / name, source / name)
+    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+          "--no-index", "-q", "-w", str(root / "dist"), str(source)], cwd=root)
+    (wheel,) = (root / "dist").glob("stewart_drake-*.whl")
+    venv = root / "venv"
+    _run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], cwd=root)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["MPLBACKEND"] = "Agg"
+    _run([str(venv / "bin" / "python"), "-m", "pip", "install", "--no-deps", "--no-index",
+          "-q", str(wheel)], cwd=root, env=env)
+    elsewhere = root / "elsewhere"
+    elsewhere.mkdir()
+    return wheel, venv, env, elsewhere
+
+
+def test_wheel_carries_the_data_as_regular_files(installed):
+    wheel = installed[0]
+    with zipfile.ZipFile(wheel) as archive:
+        infos = {i.filename: i for i in archive.infolist()}
+        for name in ("diagrams/scenarios.yaml", "models/stewart_platform.sdf"):
+            info = infos[f"stewart_drake/data/{name}"]
+            assert (info.external_attr >> 16) & 0o170000 != 0o120000  # not a symlink
+            assert archive.read(info) == (REPO / name).read_bytes()
+
+
+def test_installed_command_runs_a_paper_scenario_outside_the_checkout(installed):
+    _, venv, env, elsewhere = installed
+    python = str(venv / "bin" / "python")
+    where = _run([python, "-c", "import stewart_drake.scenarios as s; "
+                  "print(s.__file__); print(s.SCENARIO_LIBRARY)"], cwd=elsewhere, env=env)
+    module, library = where.stdout.split()
+    assert module.startswith(str(venv)) and library.startswith(str(venv))
+    exe = str(venv / "bin" / "stewart-drake")
+    # The issue's command is `simulate four_axis --duration 0.5`; four_axis measures its
+    # errors from 1 s on, so a 0.5 s run moves the window in too (or it is a user error).
+    _run([exe, "simulate", "four_axis", "--duration", "0.5", "--metrics-start", "0.25",
+          "--out", "run"], cwd=elsewhere, env=env)
+    summary = json.loads((elsewhere / "run" / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["controller"] == "RNTC"
+    assert "usage: stewart-drake reproduce" in _run([exe, "reproduce", "--help"],
+                                                    cwd=elsewhere, env=env).stdout
