@@ -120,12 +120,12 @@ def _add_set(parser) -> None:
 
 
 def _error_table(summary: dict) -> str:
-    from .metrics import DOF
+    from .geometry import AXES
     tracking = summary.get("tracking")
     if not tracking:
         return "  (no samples in the metrics window)"
     lines = ["  DOF    unit     max       RMS"]
-    for i, d in enumerate(DOF):
+    for i, d in enumerate(AXES):
         unit = "mm" if i < 3 else "deg"
         lines.append(f"  {d:<6} {unit:<4} {tracking[d]['max']:9.4f} {tracking[d]['rms']:9.4f}")
     lines.append(f"  max translational error {summary['max_translation_mm']:.4f} mm, "
@@ -187,6 +187,8 @@ def cmd_simulate(args) -> int:
     print(f"results: {result.out_dir}")
     if meshcat is not None and sys.stdin.isatty():
         input(f"Meshcat is still serving at {meshcat.web_url()}; press Enter to quit. ")
+    if result.status == "interrupted":
+        return 130
     return 0 if result.ok else RUN_FAILED
 
 

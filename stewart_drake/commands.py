@@ -22,12 +22,11 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.trajectories import PiecewisePolynomial
 
 from .errors import ConfigurationError, require
-from .geometry import PlatformGeometry
+from .geometry import AXES, PlatformGeometry
 from .kinematics import inverse_kinematics
 from .sampled import SAMPLE_PERIOD
 
 #: Task coordinates in order (SPEC section 1): surge, sway, heave, roll, pitch, yaw.
-AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 #: Header of a pose table: time (s), then absolute poses (m, rad).
 CSV_HEADER = ("t",) + AXES
 #: A sinusoid must be resolved by the 3 ms loop.

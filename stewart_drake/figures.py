@@ -13,7 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .metrics import DOF, TO_REPORT_UNITS  # noqa: E402
+from .geometry import AXES  # noqa: E402
+from .metrics import TO_REPORT_UNITS  # noqa: E402
 
 UNITS = ("mm", "mm", "mm", "deg", "deg", "deg")
 DPI = 110
@@ -43,7 +44,7 @@ def six_dof_errors(time: np.ndarray, errors: dict[str, np.ndarray], title: str, 
         for label, error in errors.items():
             ax.plot(time, error[:, i] * TO_REPORT_UNITS[i], lw=0.9, label=label)
         _mark_window(ax, metrics_start)
-        ax.set_title(f"{DOF[i]} error", fontsize=10)
+        ax.set_title(f"{AXES[i]} error", fontsize=10)
         ax.set_ylabel(UNITS[i])
         ax.grid(alpha=0.3)
         if i >= 3:

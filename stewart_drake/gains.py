@@ -29,6 +29,7 @@ import numpy as np
 
 from .errors import ConfigurationError, require
 from .friction import FrictionConfig
+from .sampled import SAMPLE_PERIOD
 
 #: Paper Sec. 4.2, Kp2 (N/m, N/rad and cross terms).
 PAPER_KP = (1e5 * np.array([
@@ -332,7 +333,7 @@ def _leg_generalized_force(geometry, q, qd, qdd, h: float = 1e-6) -> np.ndarray:
 
 def sampled_spectral_radius(mass: np.ndarray, gains: TaskSpaceGains, s_gain: float = 0.0,
                             nominal_mass: np.ndarray | None = None,
-                            period: float = 0.003) -> float:
+                            period: float = SAMPLE_PERIOD) -> float:
     """Spectral radius of the linearised 3 ms loop (ZOH) of Eq. 13 (+ Eq. 15 inside the layer).
 
     Error dynamics ``mass q~ddot = -(Mc S + Kv + k I) q~dot - (Kp + k S) q~`` with the control
@@ -352,7 +353,7 @@ def sampled_spectral_radius(mass: np.ndarray, gains: TaskSpaceGains, s_gain: flo
 
 
 def max_boundary_layer_gain(mass: np.ndarray, gains: TaskSpaceGains,
-                            nominal_mass: np.ndarray | None = None, period: float = 0.003,
+                            nominal_mass: np.ndarray | None = None, period: float = SAMPLE_PERIOD,
                             radius: float = 1.0) -> float:
     """Largest ``k`` (bisection) with :func:`sampled_spectral_radius` below ``radius``."""
     if sampled_spectral_radius(mass, gains, 0.0, nominal_mass, period) >= radius:

@@ -17,6 +17,9 @@ import numpy as np
 
 from .errors import require
 
+#: The six task-space coordinates, in the order of every pose vector (m, m, m, rad, rad, rad).
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+
 
 @dataclass
 class CylinderParameters:

@@ -21,6 +21,7 @@ from .commands import four_axis_command, trajectory
 from .errors import require
 from .geometry import PlatformGeometry
 from .kinematics import fast_kinematics
+from .plant import add_stewart_platform, default_simulator_config
 from .sampled import SAMPLE_PERIOD
 
 _ZEROS6 = np.zeros(6)
@@ -98,7 +99,6 @@ def simulate_leg_pd(geometry: PlatformGeometry, config, reference, duration: flo
     ``reference`` for ``duration`` s, starting at rest at ``reference(0)``. With ``balance``
     (bushing plants) the start is the static balance there; the PD's feed-forward is the
     static-balance force unless ``feedforward`` is given."""
-    from .plant import add_stewart_platform, default_simulator_config  # plant imports us
     builder = DiagramBuilder()
     platform = add_stewart_platform(builder, geometry, config)
     q0 = np.asarray(reference(0.0)[0], dtype=float)
@@ -134,7 +134,6 @@ def simulate_leg_pd(geometry: PlatformGeometry, config, reference, duration: flo
 def static_balance_forces(geometry: PlatformGeometry, config, q) -> np.ndarray:
     """Cylinder forces holding the platform of ``config`` at rest at ``q`` (computed on its
     bushing twin when ``config`` uses ball constraints)."""
-    from .plant import add_stewart_platform
     twin = dataclasses.replace(config, closure="bushing")
     platform = add_stewart_platform(DiagramBuilder(), geometry, twin)
     return platform.static_balance(platform.plant.CreateDefaultContext(),

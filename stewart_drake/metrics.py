@@ -9,9 +9,9 @@ counts 2/6).
 
 import numpy as np
 
+from .geometry import AXES
 from .kinematics import body_angular_velocity, inverse_kinematics
 
-DOF = ("x", "y", "z", "roll", "pitch", "yaw")
 #: SI -> report units: mm for the translations, deg for the rotations.
 TO_REPORT_UNITS = np.array([1e3, 1e3, 1e3, 180 / np.pi, 180 / np.pi, 180 / np.pi])
 
@@ -20,7 +20,7 @@ def _per_dof(error: np.ndarray) -> dict:
     scaled = error * TO_REPORT_UNITS
     return {name: {"max": float(np.max(np.abs(scaled[:, i]))),
                    "rms": float(np.sqrt(np.mean(scaled[:, i] ** 2)))}
-            for i, name in enumerate(DOF)}
+            for i, name in enumerate(AXES)}
 
 
 def tracking_error(logs: dict, trajectory) -> np.ndarray:
@@ -46,8 +46,8 @@ def summarize(logs: dict, trajectory, geometry, metrics_start: float) -> dict:
     return {
         "samples": int(window.sum()),
         "window_s": [float(metrics_start), float(logs["time"][-1])],
-        "max_translation_mm": max(tracking[d]["max"] for d in DOF[:3]),
-        "max_rotation_deg": max(tracking[d]["max"] for d in DOF[3:]),
+        "max_translation_mm": max(tracking[d]["max"] for d in AXES[:3]),
+        "max_rotation_deg": max(tracking[d]["max"] for d in AXES[3:]),
         "tracking": tracking,
         "estimation": _per_dof(est),
         "ik_of_estimate_vs_measured": {

@@ -52,6 +52,7 @@ from .model import (
     leg_home_rotations,
     model_sdf,
 )
+from .sampled import SAMPLE_PERIOD
 
 
 @dataclass
@@ -102,7 +103,7 @@ class PlantConfig:
 #: modes (the legs swinging sideways against the bushings' lateral spring, about 2400 rad/s,
 #: damping ratio 0.2) bound a semi-explicit Euler step near 0.65 ms; 0.6 ms already fails
 #: in the stress runs of tests/test_plant.py (steps into both end stops), 0.5 ms passes.
-DEFAULT_STEP = 0.003 / 6
+DEFAULT_STEP = SAMPLE_PERIOD / 6
 
 
 def default_simulator_config(config: PlantConfig = None) -> SimulatorConfig:

@@ -39,7 +39,7 @@ SCENARIO_LIBRARY = SCENARIO_DIR / "scenarios.yaml"
 class LoggingConfig:
     """What a run records (s)."""
 
-    period: float = 0.003  # s, the loggers' publish period: 3 ms / an integer
+    period: float = SAMPLE_PERIOD  # s, the loggers' publish period: 3 ms / an integer
     metrics_start: float = 1.0  # s, errors are measured from here on (after the fade-in)
     save_html_replay: bool = False  # a self-contained Meshcat animation (replay.html)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -99,6 +100,7 @@ def test_bad_option_value_exits_2(capsys):
     assert "must be > 0" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_installed_entry_point_reports_user_error_without_traceback(tmp_path):
     exe = shutil.which("stewart-drake")
     argv = [exe] if exe else [sys.executable, "-m", "stewart_drake.cli"]
@@ -117,6 +119,7 @@ def test_validate_ok(tmp_path, capsys):
     assert capsys.readouterr().out.startswith("OK: ")
 
 
+@pytest.mark.slow
 def test_simulate_writes_logs_summary_and_scenario(tmp_path, capsys):
     out = tmp_path / "run"
     assert cli.main(["simulate", str(write_scenario(tmp_path, SHORT)), "--controller",
@@ -136,6 +139,7 @@ def test_simulate_writes_logs_summary_and_scenario(tmp_path, capsys):
                                                      "summary.json"]
 
 
+@pytest.mark.slow
 def test_diverging_run_keeps_its_logs_and_status(tmp_path, capsys):
     """A Kv 100 times the paper's passes Lemma 3.1 (it is still symmetric positive definite)
     but makes the 3 ms loop unstable: the run stops as diverged, exit code 1."""
@@ -187,9 +191,36 @@ def test_diagram_without_graphviz_writes_the_dot_file_and_says_so(tmp_path, caps
     assert [p.name for p in tmp_path.iterdir()] == ["loop.dot"]
 
 
-@pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz's dot is not installed")
+@pytest.mark.slow
 def test_diagram_svg(tmp_path, capsys):
+    if shutil.which("dot") is None:  # .ci/run installs Graphviz; under CI=true it must be
+        why = "Graphviz's dot is not installed (apt-get install graphviz)"
+        pytest.fail(why) if os.environ.get("CI") == "true" else pytest.skip(why)
     target = tmp_path / "loop.svg"
     assert cli.main(["diagram", "--out", str(target)]) == 0
     text = target.read_text()
     assert "<svg" in text and "estimator" in text
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_a_run_exits_130_and_saves_it_as_interrupted(tmp_path, monkeypatch,
+                                                                   capsys):
+    """Ctrl-C (KeyboardInterrupt) in the middle of the simulation: exit code 130, and the
+    partial run is saved with status ``interrupted`` and what it logged."""
+    from stewart_drake.estimator import PoseEstimator
+    calls = {"n": 0}
+    step = PoseEstimator._step
+
+    def interrupted_step(self, context, x):
+        calls["n"] += 1
+        if calls["n"] > 100:  # t = 0.3 s
+            raise KeyboardInterrupt
+        return step(self, context, x)
+
+    monkeypatch.setattr(PoseEstimator, "_step", interrupted_step)
+    out = tmp_path / "run"
+    assert cli.main(["simulate", str(write_scenario(tmp_path, SHORT)), "--out", str(out)]) \
+        == 130
+    saved = [json.loads(p.read_text()) for p in tmp_path.rglob("summary.json")]
+    assert [s["status"] for s in saved] == ["interrupted"]
+    assert 0.25 < saved[0]["simulated_time_s"] < 0.35

@@ -70,6 +70,7 @@ def error_in_report_units(result) -> np.ndarray:
 # --------------------------------------------------------------------------------------
 # RNTC, 5 s of the four-axis command
 # --------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_rntc_completes_the_four_axis_command(rntc_run):
     assert rntc_run.status == "completed", rntc_run.message
     assert rntc_run.simulated_time == pytest.approx(5.0)
@@ -78,6 +79,7 @@ def test_rntc_completes_the_four_axis_command(rntc_run):
     assert rntc_run.logs["time"][-1] > 5.0 - 2 * rntc_run.scenario.logging.period
 
 
+@pytest.mark.slow
 def test_rntc_tracking_errors_are_bounded(rntc_run):
     error = error_in_report_units(rntc_run)  # recomputed from the logs and the command
     assert np.all(np.isfinite(error))
@@ -89,6 +91,7 @@ def test_rntc_tracking_errors_are_bounded(rntc_run):
     assert motion[2] > 9e-3 and np.degrees(motion[3:]).min() > 3.5
 
 
+@pytest.mark.slow
 def test_rntc_error_does_not_grow(rntc_run):
     """Stable, not slowly diverging: the error of the last second is no worse than that of
     the full command period (2 s) before it."""
@@ -99,6 +102,7 @@ def test_rntc_error_does_not_grow(rntc_run):
     assert np.all(late <= 1.5 * earlier + np.r_[[5e-5] * 3, [math.radians(0.01)] * 3])
 
 
+@pytest.mark.slow
 def test_rntc_never_saturates_and_fk_never_fails(rntc_run):
     logs = rntc_run.logs
     assert not np.any(logs["saturated"] > 0.5)  # over the whole run, fade-in included
@@ -107,6 +111,7 @@ def test_rntc_never_saturates_and_fk_never_fails(rntc_run):
     assert np.all(logs["fk_status"][:, 2] <= 1e-7)  # the FK tolerance (paper Sec. 4.1)
 
 
+@pytest.mark.slow
 def test_rntc_loop_closure_holds(rntc_run):
     logs = rntc_run.logs
     gap = logs["closure_gap"]
@@ -123,6 +128,7 @@ def test_rntc_loop_closure_holds(rntc_run):
     assert plant.bushing_stiffness * gap[0].sum() >= GEOMETRY.plate_mass * 9.81
 
 
+@pytest.mark.slow
 def test_rntc_estimate_follows_the_true_pose(rntc_run):
     """The controller acts on q_hat: it must be close to the truth (Fig. 5 order: 0.1 %
     of 435 mm in length is 0.435 mm; the pose error is well below the tracking bound)."""
@@ -136,6 +142,7 @@ def test_rntc_estimate_follows_the_true_pose(rntc_run):
 # --------------------------------------------------------------------------------------
 # The three baselines, 2.5 s each
 # --------------------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["NCFFC", "PIDFFC", "PID"])
 def test_baseline_controller_is_stable(kind):
     result = run_scenario(four_axis_scenario(kind, 2.5))

@@ -231,6 +231,22 @@ def test_saturation_clips_at_effort_limit_and_flags_it_and_stops_windup():
     assert update[8] == pytest.approx(T * e[2])
 
 
+def test_saturated_cylinder_integrates_an_error_that_pulls_it_out_of_saturation():
+    """Conditional integration: only an error of the clipped force's sign is held back; a
+    saturated cylinder whose error has the other sign integrates it (it unwinds)."""
+    system, context = build("PID")
+    e = np.array([-1e-4, 1e-4, 0.0, 0.0, 0.0, 0.0])  # small, against the force below
+    l_d = inverse_kinematics(GEOMETRY, Q_D)
+    ldot_d = jacobian(GEOMETRY, Q_D) @ QDOT_D
+    rates = ldot_d - np.array([0.6, -0.6, 0, 0, 0, 0])  # 267 * 20 * 0.6 = 3200 N > limit
+    out = evaluate(system, context, {"lengths_hat": l_d - e, "length_rates_hat": rates,
+                                     "reference": REFERENCE})
+    np.testing.assert_array_equal(out["saturated"][:2], [1, 1])
+    assert out["force"][0] > 0 > e[0] and out["force"][1] < 0 < e[1]
+    update = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
+    np.testing.assert_allclose(update[6:8], T * e[:2], rtol=1e-12)
+
+
 def test_task_space_force_saturates():
     system, context = build("NCFFC")
     heave = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
@@ -261,6 +277,7 @@ def test_all_four_have_the_same_ports():
 
 
 # -- closed loop on the nominal model ---------------------------------------------------
+@pytest.mark.slow
 def test_ncffc_error_decays_exponentially_on_the_nominal_model():
     """Exact state, no friction, plate-only plant M0 qddot + C0 qdot + G0 = J^T f.
 

@@ -5,6 +5,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.kinematics import jacobian
@@ -35,6 +36,7 @@ def test_custom_controller_force_is_its_law():
     np.testing.assert_allclose(pd.GetOutputPort("force").Eval(context), expected, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_custom_controller_runs_in_the_closed_loop():
     result = _example().main()
     assert result.status == "completed"

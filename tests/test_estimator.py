@@ -215,3 +215,40 @@ def test_config_validation_and_yaml():
     assert config.length_tracker.theta == 0.3
     assert config.pose_tracker.tracking_index == 0.1
     assert config.fk_max_iterations == 10 and config.fk_tolerance == 1e-7
+
+
+def test_while_fk_fails_the_pose_tracker_predicts_at_its_velocity():
+    """Moving at a constant rate, a few samples without FK (NaN lengths) coast on the
+    tracker's prediction: q_hat goes on at qdot_hat * T per sample; it neither freezes nor
+    is pulled back to the last converged pose."""
+    rate = np.array([0.01, -0.005, 0.02, 0.05, -0.03, 0.04])  # m/s, rad/s
+    q0 = GEOMETRY.home_pose
+    t = np.arange(250) * T
+    lengths = inverse_kinematics(GEOMETRY, q0 + t[:, None] * rate)
+    lengths[200:204] = math.nan
+    out = run(PoseEstimator(GEOMETRY), lengths, q0)
+    np.testing.assert_array_equal(out["fk_status"][199:205, 0], [1, 0, 0, 0, 0, 1])
+    # Settled on the ramp (an alpha-beta-gamma tracker follows it without lag).
+    np.testing.assert_allclose(out["qdot_hat"][199], rate, rtol=1e-3, atol=1e-6)
+    steps = np.diff(out["q_hat"][199:204], axis=0)
+    np.testing.assert_allclose(steps, np.tile(rate * T, (4, 1)), rtol=1e-2, atol=1e-9)
+    np.testing.assert_allclose(out["q_hat"][203], q0 + t[203] * rate, atol=1e-6)
+
+
+def test_fk_falls_back_to_the_last_converged_pose_as_warm_start():
+    """When the pose tracker's prediction is a useless warm start (here the mirror pose
+    below the base, from which Newton's method stays in the mirror mode), FK is tried
+    again from the last converged pose and converges."""
+    estimator = PoseEstimator(GEOMETRY)
+    q0 = GEOMETRY.home_pose + np.array([0.001, 0.0, 0.002, 0.0, 0.01, 0.0])
+    mirror = GEOMETRY.home_pose * np.array([1, 1, -1, 1, 1, 1])
+    context = estimator.CreateDefaultContext()
+    state = estimator.rest_state(q0)
+    state[18:36] = estimator.pose_tracker.rest_state(mirror).ravel()  # prediction: mirror
+    estimator.set_state(context, state)
+    estimator.get_input_port(0).FixValue(context, inverse_kinematics(GEOMETRY, q0))
+    status = estimator.GetOutputPort("fk_status").Eval(context)
+    assert status[0] == 1.0 and status[2] <= estimator.config.fk_tolerance
+    # ...and the correction moves the estimate from the prediction to the FK pose
+    q_hat = estimator.GetOutputPort("q_hat").Eval(context)
+    assert abs(q_hat[2] - q0[2]) < 0.1 * abs(mirror[2] - q0[2])

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import add_six_rods
+from helpers import add_six_rods
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
@@ -154,3 +154,39 @@ def test_yaml_config_is_validated_by_the_system():
     assert config.coulomb == [30, 40, 50, 60, 70, 80]  # YAML loading skips __post_init__
     with pytest.raises(ConfigurationError, match="friction.breakaway_ratio"):
         CylinderFriction(config, range(6), 6, 6)
+
+
+def test_presliding_ring_is_damped_by_the_micro_damping():
+    """A small step force (2 % of Coulomb): the rod does not slide, it rings on the bristles
+    like a spring-damper, m x'' + (sigma1 + b) x' + sigma0 x = F (LuGre near v = 0, the
+    deflection far below F_s / sigma0; at 10 % of Coulomb the bristles already creep).
+    Its overshoot is the closed form's, exp(-pi zeta / sqrt(1 - zeta^2)),
+    zeta = (sigma1 + b) / (2 sqrt(sigma0 m)), 8-12 %; without the micro-damping sigma1 it
+    would be 50-60 %."""
+    from pydrake.systems.primitives import LogVectorOutput
+    config = FrictionConfig()
+    push = 0.02 * np.asarray(config.coulomb)
+    builder = DiagramBuilder()
+    plant, joints = add_six_rods(builder, config.viscous, mass=ROD_MASS)
+    friction = builder.AddSystem(CylinderFriction(
+        config, [j.velocity_start() for j in joints], plant.num_positions(),
+        plant.num_velocities()))
+    builder.Connect(plant.get_state_output_port(), friction.get_input_port(0))
+    builder.Connect(friction.get_output_port(0),
+                    plant.get_applied_generalized_force_input_port())
+    source = builder.AddSystem(TrajectorySource(PiecewisePolynomial(push[:, None])))
+    builder.Connect(source.get_output_port(0), plant.get_actuation_input_port())
+    logger = LogVectorOutput(plant.get_state_output_port(), builder, 1e-4)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="radau3", accuracy=1e-6,
+                                         max_step_size=1e-4), simulator)
+    simulator.AdvanceTo(0.06)
+    x = logger.FindLog(simulator.get_context()).data()[:6].T
+    static = push / config.bristle_stiffness
+    np.testing.assert_allclose(x[-1], static, rtol=0.03)  # stuck on the bristles
+    overshoot = x.max(axis=0) / x[-1] - 1.0
+    zeta = (config.bristle_damping + np.asarray(config.viscous)) / (
+        2 * np.sqrt(config.bristle_stiffness * ROD_MASS))
+    expected = np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2))
+    np.testing.assert_allclose(overshoot, expected, rtol=0.3)

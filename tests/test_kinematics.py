@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_workspace_poses
+from helpers import random_workspace_poses
 from pydrake.math import RollPitchYaw
 
 from stewart_drake.kinematics import (

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import four_axis_reference, random_workspace_poses, run_leg_pd
+from helpers import random_workspace_poses
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 
@@ -16,6 +16,8 @@ from stewart_drake.errors import ConfigurationError
 from stewart_drake.friction import FrictionConfig
 from stewart_drake.geometry import CylinderParameters, PlatformGeometry
 from stewart_drake.kinematics import euler_rate_matrix, inverse_kinematics, jacobian, leg_vectors
+from stewart_drake.leg_pd import four_axis_reference
+from stewart_drake.leg_pd import simulate_leg_pd as run_leg_pd
 from stewart_drake.nominal_model import GRAVITY, NominalPlateModel
 from stewart_drake.plant import PlantConfig, add_stewart_platform, build_platform_diagram
 
@@ -122,6 +124,7 @@ def test_plate_acceleration_matches_the_rigid_body_plate_model():
 
 
 # -- motion ------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_loop_gap_stays_below_10_um_in_a_moving_run_with_friction(geometry):
     run = run_leg_pd(geometry, PlantConfig(), four_axis_reference(geometry), 2.0)
     assert run.closure_gap.max() < 1e-5
@@ -136,6 +139,7 @@ def frictionless_bushing_run(geometry):
                       four_axis_reference(geometry), 2.0, kd=2000.0)
 
 
+@pytest.mark.slow
 def test_bushing_and_ball_constraint_plants_agree(geometry, frictionless_bushing_run):
     ball = run_leg_pd(geometry, PlantConfig(closure="ball_constraint", friction=NO_FRICTION),
                       four_axis_reference(geometry), 2.0, kd=2000.0)
@@ -144,6 +148,7 @@ def test_bushing_and_ball_constraint_plants_agree(geometry, frictionless_bushing
     assert diff[:, 3:].max() * geometry.top_radius < 1e-4  # rad, as motion at the anchors
 
 
+@pytest.mark.slow
 def test_default_integrator_agrees_with_radau3_at_1e_6(geometry):
     """Friction off: with the LuGre friction on, the same comparison measured 6.2e-6 m and
     2.6e-5 rad (radau3 then takes 12 s for 1 s), the explicit bristle update's error."""
@@ -174,6 +179,7 @@ def drive_beyond_stroke(geometry, heave, config, kd=4000.0):
     return run_leg_pd(geometry, config, reference, 1.2, kd=kd)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("heave", [-0.1, 0.1], ids=["below_l_min", "above_l_max"])
 def test_end_stops_hold_the_rods_inside_the_stroke(geometry, heave):
     """Friction off, so kd = 2000 N s/m (see run_leg_pd)."""
@@ -189,6 +195,7 @@ def test_end_stops_hold_the_rods_inside_the_stroke(geometry, heave):
     assert np.all(np.abs(end - (lo if heave < 0 else hi)) < 1.5 * bound)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("heave", [-0.1, 0.1], ids=["below_l_min", "above_l_max"])
 def test_end_stops_hold_a_step_into_the_stroke_ends_with_friction_on(geometry, heave):
     """The default plant (LuGre on). A STEP of the reference slams the rods (saturated at

@@ -6,10 +6,11 @@ from __future__ import annotations
 import json
 
 import matplotlib.image as mpimg
+import numpy as np
 import pytest
 
 from stewart_drake import cli, report, reproduce
-from stewart_drake.gains import CONTROLLER_KINDS, ControllerConfig
+from stewart_drake.gains import CONTROLLER_KINDS, PAPER_KV, ControllerConfig
 
 FIGURES = ["fig05_estimator_check.png", "fig06_angular_rate_check.png",
            "fig07_pid_vs_pidffc.png", "fig08_roll_PIDFFC.png", "fig09_roll_NCFFC.png",
@@ -25,6 +26,7 @@ def reproduced(tmp_path_factory):
     return code, out
 
 
+@pytest.mark.slow
 def test_reproduce_exits_zero_and_writes_everything(reproduced):
     code, out = reproduced
     assert code == 0
@@ -35,6 +37,7 @@ def test_reproduce_exits_zero_and_writes_everything(reproduced):
         f"{e}_{c}" for e, c in reproduce.EXTENSION_RUNS}
 
 
+@pytest.mark.slow
 def test_report_json_shape(reproduced):
     _, out = reproduced
     data = json.loads((out / "report.json").read_text())
@@ -51,6 +54,7 @@ def test_report_json_shape(reproduced):
     assert data["all_completed"] is True and data["reading"]
 
 
+@pytest.mark.slow
 def test_figures_are_images(reproduced):
     _, out = reproduced
     for name in FIGURES:
@@ -59,6 +63,7 @@ def test_figures_are_images(reproduced):
         assert image[..., :3].std() > 0.05  # something is drawn
 
 
+@pytest.mark.slow
 def test_report_md_has_the_table(reproduced):
     _, out = reproduced
     text = (out / "report.md").read_text()
@@ -68,6 +73,23 @@ def test_report_md_has_the_table(reproduced):
             assert f"| {experiment} | {kind} | completed |" in text
     assert "| four_axis | RNTC | completed |" in text and "| < 0.4 |" in text
     assert "## Reading" in text
+
+
+@pytest.mark.slow
+def test_reproduce_exits_1_when_a_run_fails(tmp_path, capsys):
+    """The task-space runs diverge (Kv 100 times the paper's, as in test_cli; at about
+    0.57 s): the job still writes its report, lists them as failed and exits 1."""
+    kv = (100 * np.array(PAPER_KV)).tolist()
+    out = tmp_path / "out"
+    code = cli.main(["reproduce", "--out", str(out), "--duration", "0.8", "--metrics-start",
+                     "0.1", "--jobs", "2", "--no-html", "--set",
+                     f"controller.task_space.Kv={json.dumps(kv)}"])
+    assert code == 1
+    data = json.loads((out / "report.json").read_text())
+    assert data["all_completed"] is False
+    assert {"four_axis/RNTC", "four_axis/NCFFC"} <= set(data["failed_runs"])
+    assert "four_axis/PID" not in data["failed_runs"]  # the joint-space PID has no Kv
+    assert "failed: four_axis_RNTC: diverged" in capsys.readouterr().err
 
 
 def test_reproduce_user_error_writes_nothing(tmp_path, capsys):

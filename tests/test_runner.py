@@ -39,6 +39,7 @@ def short_scenario(duration: float, log_period: float = 0.003) -> Scenario:
 # --------------------------------------------------------------------------------------
 # ClosedLoop.logs: row k is what was in effect at time[k]
 # --------------------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("log_period", [0.001, 0.003])
 def test_logged_rows_are_the_values_in_effect_at_their_times(log_period):
     scenario = short_scenario(0.1, log_period)
@@ -160,6 +161,7 @@ def test_failed_save_keeps_the_old_folder_and_leaves_no_temporary(old_run, monke
 # --------------------------------------------------------------------------------------
 # A run that fails midway keeps its logs and its summary
 # --------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_failed_run_keeps_the_logs_up_to_the_failure(tmp_path, monkeypatch):
     calls = {"n": 0}
     step = PoseEstimator._step

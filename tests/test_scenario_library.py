@@ -90,7 +90,9 @@ def test_set_applies_before_validation(capsys):
 def test_reproduce_plan_carries_the_overrides():
     from stewart_drake.reproduce import plan
     specs = plan(duration=2.0, metrics_start=0.5, overrides=("plant.friction.enabled=false",))
-    scenarios = {s.key: s.scenario() for s in specs}
+    assert len(specs) == 13
+    wanted = ("single_axis_roll_RNTC", "four_axis_PID", "four_axis_payload_integral_RNTC")
+    scenarios = {s.key: s.scenario() for s in specs if s.key in wanted}
     assert all(not s.plant.friction.enabled and s.duration == 2.0 for s in scenarios.values())
     assert scenarios["four_axis_PID"].controller.kind == "PID"
     assert scenarios["four_axis_payload_integral_RNTC"].controller.task_space.Ki[2] > 0

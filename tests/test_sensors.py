@@ -86,6 +86,7 @@ def test_every_reading_is_a_multiple_of_the_resolution():
     assert len(np.unique(y[:, 0])) > 5  # the noise spans several counts
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("resolution", [0.0, 2.5e-6])
 def test_noise_statistics(resolution):
     noise_std = 2e-6
@@ -186,6 +187,7 @@ def test_gyro_clips_to_full_scale():
                                        0.0], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_gyro_noise_statistics():
     config = RateGyroConfig()
     rate = np.array([0.1, -0.05, 0.2]) + config.lsb * np.array([0.0, 0.3, 0.6])

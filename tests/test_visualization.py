@@ -2,6 +2,7 @@
 a real browser (headless Chromium, offline) - checked from its screenshot against a
 screenshot of an empty Meshcat scene, and by the plate's colour in the model file."""
 
+import base64
 import os
 import re
 import signal
@@ -25,11 +26,12 @@ REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = Path("/usr/bin/chromium")
 #: Flags for a closed network (python.md): no sandbox as root, no GPU (WebGL in SwiftShader),
 #: no background traffic. ``--timeout`` (ms) bounds the page load before the screenshot;
-#: ``--virtual-time-budget`` hung about one start in four on this machine.
+#: ``--virtual-time-budget`` hung about one start in four on this machine; 4 s left the page
+#: blank on a loaded 2-core machine.
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
                   "--disable-quic", "--no-first-run", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--hide-scrollbars",
-                  "--window-size=800,600", "--timeout=4000"]
+                  "--window-size=800,600", "--timeout=10000"]
 
 
 def plate_rgb() -> np.ndarray:
@@ -49,10 +51,13 @@ def scenario(duration: float) -> Scenario:
 def chromium() -> Path:
     """Debian's Chromium; .ci/run installs it (.ci/install_browser.sh) before the tests.
     The tests never install it themselves (that would need sudo and could wait forever at a
-    password prompt)."""
+    password prompt). Outside CI a missing browser skips them; under CI=true it fails."""
     if not os.access(CHROMIUM, os.X_OK):
-        pytest.skip(f"{CHROMIUM} is absent (or not executable): install Debian's chromium "
-                    "(e.g. run .ci/install_browser.sh) to run the browser test")
+        why = (f"{CHROMIUM} is absent (or not executable): install Debian's chromium "
+               "(e.g. run .ci/install_browser.sh) to run the browser test")
+        if os.environ.get("CI") == "true":
+            pytest.fail(why)
+        pytest.skip(why)
     return CHROMIUM
 
 
@@ -85,26 +90,66 @@ def plate_colour_fraction(image: np.ndarray, rgb: np.ndarray) -> float:
 
 
 @pytest.fixture(scope="module")
-def renders(chromium, tmp_path_factory):
-    """Screenshots of: an empty framed scene, the replay of a 1 s four-axis run, and the
-    replay redrawn from that run's logged poses."""
+def replays(tmp_path_factory):
+    """The replay of a 1 s four-axis run, and the replay redrawn from its logged poses."""
     folder = tmp_path_factory.mktemp("viz")
-    empty = start_meshcat(verbose=False)
-    frame_platform(empty)
-    (folder / "empty.html").write_text(empty.StaticHtml())
     result = run_scenario(scenario(1.0), out_dir=folder / "run", html_replay=True)
     assert result.ok, result.message
     from_logs = html_replay_of_poses(result.logs["time"], result.logs["pose"])
     (folder / "from_logs.html").write_text(from_logs)
-    replay = folder / "run" / "replay.html"
-    return dict(folder=folder, replay_html=replay.read_text(),
-                empty=screenshot(chromium, folder / "empty.html"),
-                replay=screenshot(chromium, replay),
-                from_logs=screenshot(chromium, folder / "from_logs.html"))
+    return dict(folder=folder, logs=result.logs, replay=folder / "run" / "replay.html",
+                from_logs=folder / "from_logs.html")
 
 
-def test_replay_is_self_contained_and_small(renders):
-    html = renders["replay_html"]
+@pytest.fixture(scope="module")
+def renders(chromium, replays):
+    """Screenshots of: an empty framed scene, the run's replay and the one from its logs."""
+    folder = replays["folder"]
+    empty = start_meshcat(verbose=False)
+    frame_platform(empty)
+    (folder / "empty.html").write_text(empty.StaticHtml())
+    return dict(empty=screenshot(chromium, folder / "empty.html"),
+                replay=screenshot(chromium, replays["replay"]),
+                from_logs=screenshot(chromium, replays["from_logs"]))
+
+
+def scene_commands(html: str) -> list[dict]:
+    """The Meshcat commands a replay page feeds its viewer (base64 msgpack data: URLs)."""
+    import msgpack
+    found = re.findall(r"""fetch\(\s*["']data:[^;,]*;base64,([A-Za-z0-9+/=]+)""", html)
+    return [msgpack.unpackb(base64.b64decode(b), raw=False, strict_map_key=False)
+            for b in found]
+
+
+def plate_track(html: str) -> tuple[np.ndarray, np.ndarray]:
+    """(frame times in s, plate positions (N, 3)) of the page's recorded animation."""
+    (animation,) = [c for c in scene_commands(html) if c.get("type") == "set_animation"]
+    (plate,) = [a for a in animation["animations"] if a["path"].endswith("/top_plate")]
+    (track,) = [t for t in plate["clip"]["tracks"] if t["name"] == ".position"]
+    fps = plate["clip"]["fps"]
+    return (np.array([k["time"] for k in track["keys"]]) / fps,
+            np.array([k["value"] for k in track["keys"]]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["replay", "from_logs"])
+def test_replay_animates_the_logged_poses(replays, name):
+    """Without a browser: the page carries a recorded animation (PublishRecording) whose
+    plate keyframes are the run's poses frame by frame, not one pose held."""
+    times, positions = plate_track(replays[name].read_text())
+    logs = replays["logs"]
+    assert len(times) >= 25 and times[-1] >= 0.95  # 1 s at 30 frames/s
+    heave = positions[:, 2]
+    assert np.ptp(heave) > 0.5 * np.ptp(logs["pose"][:, 2])  # the plate moves
+    # frame by frame the logged heave (to within the frame period's motion and the offset
+    # between the plate body's origin and the task frame: micrometres)
+    logged = np.interp(times, logs["time"], logs["pose"][:, 2])
+    assert np.max(np.abs(heave - logged)) < 0.1 * np.ptp(logs["pose"][:, 2])
+
+
+@pytest.mark.slow
+def test_replay_is_self_contained_and_small(replays):
+    html = replays["replay"].read_text()
     assert len(html.encode()) < 4e6  # viewer (~2.2 MB) + 1 s at 30 frames/s
     # Nothing is loaded from outside the file: no external script, style or image.
     assert not re.search(r"<script[^>]*\bsrc\s*=", html)
@@ -115,6 +160,7 @@ def test_replay_is_self_contained_and_small(renders):
     assert fetched and set(fetched) == {"data"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["replay", "from_logs"])
 def test_browser_draws_the_platform(renders, name):
     image, empty = renders[name], renders["empty"]
@@ -128,6 +174,7 @@ def test_browser_draws_the_platform(renders, name):
     assert plate_colour_fraction(image, rgb) > 5e-3, "the plate's colour does not appear"
 
 
+@pytest.mark.slow
 def test_live_meshcat_has_every_illustrated_body():
     meshcat = start_meshcat(verbose=False)
     loop = build_closed_loop(scenario(0.2), meshcat=meshcat)
