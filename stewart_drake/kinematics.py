@@ -221,26 +221,37 @@ def forward_kinematics(geometry: PlatformGeometry, lengths, q_guess=None, tol: f
         if J is None:
             _, J = kin.residual_and_jacobian(q, lengths)
         step, info = lu_solve(J, r)
-        # A large step is the symptom of a near-singular J: only then pay for cond(J).
-        if info != 0 or not math.isfinite(step.sum()) or (
-                _max_abs(step) > LARGE_STEP and np.linalg.cond(J) > SINGULAR_CONDITION):
+        if _singular_step(J, step, info):
             return FKResult(q, FKStatus.SINGULAR, iteration, err)
         iteration += 1
-        # Backtracking: halve the step until the residual decreases (at most 8 times).
-        scale = 1.0
-        for _ in range(8):
-            q_new = q - scale * step
-            r_new, _ = kin.residual_and_jacobian(q_new, lengths, want_jacobian=False)
-            err_new = _max_abs(r_new)
-            if err_new < err:
-                break
-            scale *= 0.5
-        else:
+        q_new, r_new, err_new = _backtrack(kin, q, step, lengths, err)
+        if q_new is None:
             return FKResult(q, FKStatus.MAX_ITERATIONS, iteration, err)
         if q_new[2] <= 0.0:
             return FKResult(q, FKStatus.MIRROR, iteration, err)
         q, r, J, err = q_new, r_new, None, err_new
     return FKResult(q, FKStatus.CONVERGED, iteration, err)
+
+
+def _singular_step(J, step, info) -> bool:
+    """Whether the Newton step failed on a singular J. A large step is the symptom of a
+    near-singular J: only then pay for cond(J)."""
+    return info != 0 or not math.isfinite(step.sum()) or (
+        _max_abs(step) > LARGE_STEP and np.linalg.cond(J) > SINGULAR_CONDITION)
+
+
+def _backtrack(kin, q, step, lengths, err):
+    """Backtracking: halve the Newton step until the residual decreases (at most 8 times);
+    ``(q_new, r_new, err_new)``, or ``(None, None, err)`` when it never does."""
+    scale = 1.0
+    for _ in range(8):
+        q_new = q - scale * step
+        r_new, _ = kin.residual_and_jacobian(q_new, lengths, want_jacobian=False)
+        err_new = _max_abs(r_new)
+        if err_new < err:
+            return q_new, r_new, err_new
+        scale *= 0.5
+    return None, None, err
 
 
 def _finite_pose(q) -> bool:

@@ -84,7 +84,7 @@ def _paper_claims() -> tuple:
                   "Sec. 4.1, Fig. 7", bound=2.0, partial=1.0,
                   paper="much worse ('drastically'); read as > 2x"),
     ]
-    payload = "beyond the paper (diagrams/four_axis_payload.yaml)"
+    payload = "beyond the paper (scenario four_axis_payload)"
     for m, (what, _) in MEASURES.items():
         claims.append(Criterion(
             f"four_axis_payload.rntc_vs_ncffc.{_NAME[m]}", "four_axis_payload",
@@ -104,7 +104,7 @@ def _paper_claims() -> tuple:
                   ("four_axis_payload_integral/RNTC", "four_axis_payload/RNTC"),
                   "max_translation_mm", "ranking",
                   "A task-space integral term brings RNTC's payload error down",
-                  "beyond the paper (diagrams/four_axis_payload_integral.yaml)",
+                  "beyond the paper (scenario four_axis_payload_integral)",
                   kind="beyond the paper"),
     ]
     for e in TITLES:

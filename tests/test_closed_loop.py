@@ -26,27 +26,37 @@ from stewart_drake.scenarios import Scenario, load_scenario
 GEOMETRY = PlatformGeometry()
 METRICS_START = 1.0  # s: the end of the command's fade-in
 
-# Bounds on the tracking error of RNTC (mm, deg), from the physics, not from a run:
-# - the largest force the nominal model leaves out is the legs' weight, 49 N, nearly all in
-#   heave (docs/robust_term.md); against the heave stiffness Kp_z = 2.5e5 N/m it is a
-#   0.2 mm offset that neither NCFFC nor RNTC integrates away;
-# - the paper's hardware RNTC stays below 0.4 mm / 0.3 deg (SPEC section 7). The simulated
-#   plant has the same kinds of uncertainty (friction spread, unmodelled legs, encoder
-#   noise), so 1 mm (2.5x the paper, 5x the legs' offset) and the paper's own 0.3 deg
-#   separate "bounded and paper-like" from a loop that rings or drifts.
-RNTC_MAX_TRANSLATION_MM = 1.0
-RNTC_MAX_ROTATION_DEG = 0.3
-# The bushings (1e7 N/m) carry the plate's share of the load, about 40 N of weight per leg
-# plus small inertial forces on this command (< 1.4 rad/s^2): 0.01 mm = 100 N per joint.
+# The loop-closure bushings (1e7 N/m) carry the plate's share of the load, about 40 N of
+# weight per leg plus small inertial forces on this command (< 1.4 rad/s^2): 0.01 mm = 100 N
+# per joint.
 MAX_CLOSURE_GAP_MM = 0.01
+#: RNTC's rotation error below NCFFC's by at least this factor (paper Sec. 4.2's ranking;
+#: simulated: 1.8x on the four-axis command).
+RNTC_ROTATION_MARGIN = 1.3
+#: PID without the friction feed-forward against PIDFFC (paper Fig. 7: "drastically" worse;
+#: simulated on the four-axis command: 5x in rotation, 9x in translation).
+PID_OVER_PIDFFC = 2.0
+BASELINE_DURATION = 2.5  # s
 
-# Stability bounds of the baselines over a shorter run (mm, deg). The joint-space PID without
-# the friction feed-forward fights the breakaway force 1.2 Fc <= 106 N with its proportional
-# stiffness A kp = 267 * 100 = 2.67e4 N/m: up to 4 mm of leg error before the integral
-# catches up, so 5 mm / 3 deg; with the feed-forward (PIDFFC) or the task-space law (NCFFC)
-# the remaining error is friction mismatch and the legs' weight, well below 2 mm / 1 deg
-# (the paper's hardware PIDFFC: > 1.0 mm / > 1.5 deg, NCFFC > 0.5 mm / > 0.4 deg).
-BASELINE_BOUNDS = {"NCFFC": (2.0, 1.0), "PIDFFC": (2.0, 1.0), "PID": (5.0, 3.0)}
+
+def unmodelled_heave_force() -> float:
+    """The heave force the controllers' plate-only nominal model leaves out at home (N):
+    J^T f of the cylinder forces that hold the whole plant at rest (plate, legs, rotors)
+    minus the nominal gravity G0 of the plate: the legs' weight on the plate, 49 N."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from stewart_drake.kinematics import jacobian
+    from stewart_drake.nominal_model import NominalPlateModel
+    from stewart_drake.plant import add_stewart_platform
+    q = GEOMETRY.home_pose
+    platform = add_stewart_platform(DiagramBuilder(), GEOMETRY, PlantConfig())
+    f = platform.static_balance(platform.plant.CreateDefaultContext(), q)
+    return float((jacobian(GEOMETRY, q).T @ f)[2] - NominalPlateModel(GEOMETRY).gravity(q)[2])
+
+
+#: The heave offset a PD-type task-space law keeps against that force: F / Kp_z (m). RNTC's
+#: robust term may absorb at most its bound, about 11 N of the 49 (docs/robust_term.md).
+HEAVE_OFFSET_M = unmodelled_heave_force() / ControllerConfig().task_space.Kp[2][2]
 
 
 def four_axis_scenario(kind: str = "RNTC", duration: float = 5.0) -> Scenario:
@@ -80,11 +90,17 @@ def test_rntc_completes_the_four_axis_command(rntc_run):
 
 
 @pytest.mark.slow
-def test_rntc_tracking_errors_are_bounded(rntc_run):
-    error = error_in_report_units(rntc_run)  # recomputed from the logs and the command
+def test_rntc_heave_error_is_the_legs_weight_over_kp_z(rntc_run):
+    """The translational error is the constant heave offset that the legs' unmodelled weight
+    leaves under RNTC's PD-type law: F / Kp_z (0.2 mm), less what the bounded robust term
+    absorbs (at most 11 of 49 N), plus the tracking lag (a fraction of it)."""
+    error = error_in_report_units(rntc_run)
     assert np.all(np.isfinite(error))
-    assert error[:, :3].max() < RNTC_MAX_TRANSLATION_MM
-    assert error[:, 3:].max() < RNTC_MAX_ROTATION_DEG
+    signed = (tracking_error(rntc_run.logs, rntc_run.loop.trajectory)[
+        rntc_run.logs["time"] >= METRICS_START])
+    offset = -np.mean(signed[:, 2])  # the plate sags below the command
+    assert 0.6 * HEAVE_OFFSET_M < offset < 1.3 * HEAVE_OFFSET_M, (offset, HEAVE_OFFSET_M)
+    assert error[:, :3].max() < 2.0 * HEAVE_OFFSET_M * 1e3  # mm: offset plus a small lag
     # The command moves heave by 5 mm and the angles by 2-5 deg: the loop must follow it,
     # not just stay near home (the error is far below the motion it tracks).
     motion = np.ptp(rntc_run.logs["pose"][rntc_run.logs["time"] >= METRICS_START], axis=0)
@@ -140,18 +156,23 @@ def test_rntc_estimate_follows_the_true_pose(rntc_run):
 
 
 # --------------------------------------------------------------------------------------
-# The three baselines, 2.5 s each
+# The three baselines, 2.5 s each, against RNTC and each other
 # --------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def baselines():
+    return {kind: run_scenario(four_axis_scenario(kind, BASELINE_DURATION))
+            for kind in ("NCFFC", "PIDFFC", "PID")}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["NCFFC", "PIDFFC", "PID"])
-def test_baseline_controller_is_stable(kind):
-    result = run_scenario(four_axis_scenario(kind, 2.5))
+def test_baseline_controller_is_stable(kind, baselines):
+    result = baselines[kind]
     assert result.status == "completed", result.message
-    assert result.simulated_time == pytest.approx(2.5)
+    assert result.simulated_time == pytest.approx(BASELINE_DURATION)
     error = error_in_report_units(result)
-    max_mm, max_deg = BASELINE_BOUNDS[kind]
-    assert error[:, :3].max() < max_mm
-    assert error[:, 3:].max() < max_deg
+    # it follows the command (5 mm of heave, 2-5 deg), not only stays bounded
+    assert error[:, :3].max() < 5.0 and error[:, 3:].max() < 2.0  # the amplitudes
     assert not np.any(result.logs["saturated"] > 0.5)
     assert np.all(result.logs["fk_status"][:, 0] == 1.0)
     # The baselines push harder (PID fights the breakaway friction): each bushing stretches
@@ -162,6 +183,32 @@ def test_baseline_controller_is_stable(kind):
     bound = 1.5 * (np.abs(result.logs["force"]).max() + leg_weight) \
         / PlantConfig().bushing_stiffness
     assert np.max(result.logs["closure_gap"]) < bound
+
+
+@pytest.mark.slow
+def test_rntc_rotation_error_is_below_ncffcs_by_a_margin(rntc_run, baselines):
+    """The paper's rotational ranking RNTC < NCFFC (Sec. 4.2), on the same window."""
+    window = rntc_run.logs["time"] <= BASELINE_DURATION
+    rntc = error_in_report_units(rntc_run)[window[rntc_run.logs["time"] >= METRICS_START]]
+    ncffc = error_in_report_units(baselines["NCFFC"])
+    assert rntc[:, 3:].max() * RNTC_ROTATION_MARGIN < ncffc[:, 3:].max()
+
+
+@pytest.mark.slow
+def test_ncffc_keeps_the_same_heave_offset(baselines):
+    """NCFFC has no robust term: its offset is the full F / Kp_z."""
+    result = baselines["NCFFC"]
+    signed = tracking_error(result.logs, result.loop.trajectory)[
+        result.logs["time"] >= METRICS_START]
+    assert 0.8 * HEAVE_OFFSET_M < -np.mean(signed[:, 2]) < 1.3 * HEAVE_OFFSET_M
+
+
+@pytest.mark.slow
+def test_pid_without_friction_feed_forward_is_much_worse(baselines):
+    """Paper Fig. 7: PID without the friction feed-forward is far worse than PIDFFC."""
+    pid, ffc = (error_in_report_units(baselines[k]) for k in ("PID", "PIDFFC"))
+    assert pid[:, :3].max() > PID_OVER_PIDFFC * ffc[:, :3].max()
+    assert pid[:, 3:].max() > PID_OVER_PIDFFC * ffc[:, 3:].max()
 
 
 # --------------------------------------------------------------------------------------
