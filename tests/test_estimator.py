@@ -207,6 +207,13 @@ def test_config_validation_and_yaml():
                           ({"period": -0.003}, "period")]:
         with pytest.raises(ConfigurationError, match=field):
             EstimatorConfig(**kwargs)
+    # the ends of the allowed ranges are allowed, just past them is not
+    EstimatorConfig(fk_max_iterations=100, period=0.1, fk_tolerance=1e-3)
+    for kwargs, field in [({"fk_max_iterations": 101}, "fk_max_iterations"),
+                          ({"period": 0.1001}, "period"), ({"fk_tolerance": 1.01e-3},
+                                                          "fk_tolerance")]:
+        with pytest.raises(ConfigurationError, match=field):
+            EstimatorConfig(**kwargs)
     config = yaml_load_typed(schema=EstimatorConfig, data="""
         length_tracker: {theta: 0.3}
         pose_tracker: {theta: 0.5, tracking_index: 0.1}
@@ -252,3 +259,9 @@ def test_fk_falls_back_to_the_last_converged_pose_as_warm_start():
     # ...and the correction moves the estimate from the prediction to the FK pose
     q_hat = estimator.GetOutputPort("q_hat").Eval(context)
     assert abs(q_hat[2] - q0[2]) < 0.1 * abs(mirror[2] - q0[2])
+
+
+def test_the_estimator_samples_at_t_k_equal_k_times_3_ms():
+    """SampledSystem's schedule: one periodic update every 3 ms from t = 0 (no offset)."""
+    attribute = PoseEstimator(GEOMETRY).GetUniquePeriodicDiscreteUpdateAttribute()
+    assert (attribute.period_sec(), attribute.offset_sec()) == (T, 0.0)

@@ -11,6 +11,7 @@ from pydrake.math import RollPitchYaw
 from stewart_drake.kinematics import (
     FKStatus,
     euler_rate_matrix,
+    euler_rates_from_angular_velocity,
     forward_kinematics,
     forward_kinematics_batch,
     inverse_kinematics,
@@ -144,3 +145,14 @@ def test_euler_rate_matrix_equals_drake_angular_velocity_map():
         eta, eta_dot = rng.uniform(-1.4, 1.4, 3), rng.normal(size=3)
         omega = RollPitchYaw(eta).CalcAngularVelocityInParentFromRpyDt(eta_dot)
         np.testing.assert_allclose(euler_rate_matrix(eta) @ eta_dot, omega, atol=1e-13)
+
+
+def test_euler_rates_from_angular_velocity_equal_drakes_and_invert_the_rate_matrix():
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        eta, omega = rng.uniform(-1.4, 1.4, 3), rng.normal(size=3)
+        eta_dot = euler_rates_from_angular_velocity(eta, omega)
+        np.testing.assert_allclose(
+            eta_dot, RollPitchYaw(eta).CalcRpyDtFromAngularVelocityInParent(omega),
+            atol=1e-12)
+        np.testing.assert_allclose(euler_rate_matrix(eta) @ eta_dot, omega, atol=1e-12)

@@ -41,12 +41,18 @@ def test_reproduce_exits_zero_and_writes_everything(reproduced):
 def test_report_json_shape(reproduced):
     _, out = reproduced
     data = json.loads((out / "report.json").read_text())
-    for experiment in ("four_axis", "single_axis_roll"):
+    # Every run follows its command: errors below the commanded amplitudes (four-axis: 5 mm
+    # of heave, 2 deg the smallest angle; roll: 5 deg), and PID is the worst of the four in
+    # rotation (no friction feed-forward, Fig. 7).
+    for experiment, (mm, deg) in (("four_axis", (5.0, 2.0)), ("single_axis_roll", (5.0, 5.0))):
         runs = data["experiments"][experiment]
         assert set(runs) == set(CONTROLLER_KINDS)
         for entry in runs.values():
             assert entry["status"] == "completed"
-            assert 0 < entry["max_translation_mm"] < 50 and 0 < entry["max_rotation_deg"] < 20
+            assert 0 < entry["max_translation_mm"] < mm and 0 < entry["max_rotation_deg"] < deg
+        assert max(runs, key=lambda c: runs[c]["max_rotation_deg"]) == "PID"
+    # Every claim of the table has a verdict (every run it reads completed).
+    assert [r["id"] for r in data["claims"] if r["verdict"] == "no data"] == []
     # Fig. 5: the paper's claim, IK of the estimates within 0.1 % of 435 mm of the encoders.
     assert 0 < data["checks"]["estimator_check"]["max_percent_of_home_length"] < 0.1
     assert set(data["checks"]["angular_rate_check"]["error_deg_s"]["roll"]) == {"max", "rms"}
