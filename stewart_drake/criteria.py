@@ -130,7 +130,7 @@ def _expected(c: Criterion) -> str:
         text = f"{sign} {_with_unit(c.bound, unit)}"
         return text + (f" ({sign} {_with_unit(c.partial, unit)}: partly)"
                        if c.partial is not None else "")
-    names = [k.split("/")[-1] if k.count("/") == 0 else k for k in c.controllers]
+    names = list(c.controllers)
     if c.comparison == "ranking":
         return " < ".join(names)
     if c.comparison == "best":
