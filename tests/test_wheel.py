@@ -26,14 +26,19 @@ def _run(argv, cwd, env=None, timeout=600):
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     root = tmp_path_factory.mktemp("wheel")
-    # Build from a copy of the tracked sources, so the checkout gets no build/ folder.
-    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True,
-                             text=True, check=True).stdout.split("\0")
+    # Build from a copy of the sources (the tracked files in a git checkout), so the
+    # checkout itself gets no build/ folder.
     source = root / "source"
-    for name in filter(None, tracked):
-        if (REPO / name).is_file():
-            (source / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(REPO / name, source / name)
+    listed = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True,
+                            text=True)
+    if listed.returncode == 0 and listed.stdout:
+        for name in filter(None, listed.stdout.split("\0")):
+            if (REPO / name).is_file():
+                (source / name).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(REPO / name, source / name)
+    else:  # an exported tree (no .git)
+        shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(
+            ".git", "build", "dist", "results", "*.egg-info", "__pycache__"))
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
           "--no-index", "-q", "-w", str(root / "dist"), str(source)], cwd=root)
     (wheel,) = (root / "dist").glob("stewart_drake-*.whl")
