@@ -75,6 +75,17 @@ four_axis_payload_integral:
     task_space:
       Ki: [2.0e+5, 2.0e+5, 1.25e+6, 1.0e+4, 1.0e+4, 7.0e+3]
 
+# Beyond the paper: the four-axis command (Figs. 11-13) with the task-space laws' nominal
+# model extended by the legs' and rotors' inertia and weight, computed from the plant
+# (controller.nominal_model: plate_and_legs; the paper's model is the plate alone). The
+# legs' 49 N of weight is what leaves the plate-only laws a heave offset of about
+# weight / Kp_z = 0.2 mm.
+four_axis_legs_model:
+  <<: *four_axis
+  name: four_axis_legs_model
+  description: "Beyond the paper: four-axis command, nominal model with the legs and rotors."
+  controller: {kind: RNTC, nominal_model: plate_and_legs}
+
 # The built-in default scenario: the paper's four-axis command under RNTC, 5 s.
 default:
   <<: *four_axis

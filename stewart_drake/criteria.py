@@ -56,6 +56,9 @@ QUANTITIES = {
     "max_translation_mm": (lambda r: r.get("max_translation_mm"), "mm",
                            "max translational error"),
     "max_rotation_deg": (lambda r: r.get("max_rotation_deg"), "deg", "max rotational error"),
+    "abs_heave_offset_mm": (lambda r: abs(((r.get("per_dof") or r.get("tracking") or {})
+                                           .get("z", {}).get("mean", float("nan")))),
+                            "mm", "|mean heave error| (the offset)"),
     "max_roll_deg": (lambda r: ((r.get("per_dof") or r.get("tracking") or {})
                                 .get("roll", {}).get("max")), "deg", "max roll error"),
     "offset_share": (_worst_translation_offset, "",

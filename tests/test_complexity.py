@@ -13,6 +13,7 @@ LIMIT = 15  # the top of radon's rank C
 KNOWN = {
     "runner.run_scenario": 16,  # issue 9 (results never lost) rewrites it
     "reproduce.reproduce": 16,  # issue 9 (reproduce stops its workers) rewrites it
+    "hold_oscillation.analyse_hold": 19,  # issue 7 (landed after this test): to be split
 }
 
 

@@ -197,6 +197,7 @@ def test_failed_run_keeps_the_logs_up_to_the_failure(tmp_path, monkeypatch):
 # --------------------------------------------------------------------------------------
 LIBRARY = REPO / "diagrams" / "scenarios.yaml"
 PAPER = ("default", "four_axis", "four_axis_payload", "four_axis_payload_integral",
+         "four_axis_legs_model",
          "single_axis_roll", "estimator_check", "angular_rate_check", "pid_vs_pidffc")
 
 

@@ -88,9 +88,9 @@ def test_set_applies_before_validation(capsys):
 
 
 def test_reproduce_plan_carries_the_overrides():
-    from stewart_drake.reproduce import plan
+    from stewart_drake.reproduce import EXTENSION_RUNS, plan
     specs = plan(duration=2.0, metrics_start=0.5, overrides=("plant.friction.enabled=false",))
-    assert len(specs) == 13
+    assert len(specs) == 12 + len(EXTENSION_RUNS)
     wanted = ("single_axis_roll_RNTC", "four_axis_PID", "four_axis_payload_integral_RNTC")
     scenarios = {s.key: s.scenario() for s in specs if s.key in wanted}
     assert all(not s.plant.friction.enabled and s.duration == 2.0 for s in scenarios.values())
