@@ -19,6 +19,8 @@ from .errors import require
 
 #: The six task-space coordinates, in the order of every pose vector (m, m, m, rad, rad, rad).
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+#: Largest condition number of J at the home pose a geometry may have (the paper's: 16).
+MAX_HOME_CONDITION = 1e3
 
 
 @dataclass
@@ -107,8 +109,9 @@ class PlatformGeometry:
         for name in ("base_pair_half_angle_deg", "top_pair_half_angle_deg"):
             value = getattr(self, name)
             require(0 < value < 60, f"geometry.{name}", value, "(0, 60) deg")
-        require(len(self.stroke) == 2 and 0 < self.stroke[0] < self.stroke[1],
-                "geometry.stroke", self.stroke, "[l_min, l_max] with 0 < l_min < l_max")
+        require(len(self.stroke) == 2 and all(math.isfinite(v) for v in self.stroke)
+                and 0 < self.stroke[0] < self.stroke[1],
+                "geometry.stroke", self.stroke, "[l_min, l_max] with 0 < l_min < l_max, finite")
         lo, hi = self.stroke
         require(lo < self.home_length < hi, "geometry.home_length", self.home_length,
                 f"inside the stroke ({lo}, {hi})")
@@ -122,6 +125,24 @@ class PlatformGeometry:
         offset = float(np.max(np.linalg.norm(self._horizontal_offsets(), axis=1)))
         require(offset < self.home_length, "geometry.home_length", self.home_length,
                 f"> the horizontal leg offset {offset:.4f} m of this layout")
+        self._check_home_pose()
+
+    def _check_home_pose(self) -> None:
+        """The home pose must be well-conditioned (before any model is built): legs not
+        vertical, and the Jacobian at home far from singular (Sec. 2)."""
+        from .kinematics import jacobian  # kinematics imports this module
+        layout = ("geometry (base_radius, top_radius, base_pair_half_angle_deg, "
+                  "top_pair_half_angle_deg)")
+        values = [self.base_radius, self.top_radius, self.base_pair_half_angle_deg,
+                  self.top_pair_half_angle_deg]
+        offset = float(np.min(np.linalg.norm(self._horizontal_offsets(), axis=1)))
+        require(offset > 1e-3 * self.home_length, layout, values,
+                "a layout whose legs lean at home (here a leg is vertical: the plate could "
+                "not be held sideways)")
+        condition = float(np.linalg.cond(jacobian(self, self.home_pose)))
+        require(condition <= MAX_HOME_CONDITION, layout, values,
+                f"a layout whose Jacobian at home is well-conditioned (condition number "
+                f"{condition:.3g} > {MAX_HOME_CONDITION:g}: singular at home)")
 
     # -- attachment points ------------------------------------------------------------
     def _angles(self) -> tuple[np.ndarray, np.ndarray]:
