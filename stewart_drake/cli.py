@@ -200,8 +200,6 @@ def cmd_simulate(args) -> int:
         return INTERRUPTED
     if meshcat is not None and sys.stdin.isatty():
         input(f"Meshcat is still serving at {meshcat.web_url()}; press Enter to quit. ")
-    if result.status == "interrupted":
-        return 130
     return 0 if result.ok else RUN_FAILED
 
 
