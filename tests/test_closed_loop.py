@@ -26,10 +26,11 @@ from stewart_drake.scenarios import Scenario, load_scenario
 GEOMETRY = PlatformGeometry()
 METRICS_START = 1.0  # s: the end of the command's fade-in
 
-# The loop-closure bushings (1e7 N/m) carry the plate's share of the load, about 40 N of
-# weight per leg plus small inertial forces on this command (< 1.4 rad/s^2): 0.01 mm = 100 N
-# per joint.
-MAX_CLOSURE_GAP_MM = 0.01
+# The bushings (the legs' 5e7 N/m, docs/leg_stiffness.md) carry the plate's share of the
+# load, about 40 N of weight per leg plus small inertial forces on this command
+# (< 1.4 rad/s^2), and the legs' own few newtons across them (5e6 N/m): 0.005 mm = 250 N
+# along a leg (issue 7's bound).
+MAX_CLOSURE_GAP_MM = 0.005
 #: RNTC's rotation error below NCFFC's by at least this factor (paper Sec. 4.2's ranking;
 #: simulated: 1.8x on the four-axis command).
 RNTC_ROTATION_MARGIN = 1.3
