@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 import pytest
-from conftest import four_axis_reference, run_leg_pd
 from pydrake.systems.analysis import SimulatorConfig
 
 from stewart_drake.commands import CommandConfig, four_axis_command
@@ -20,6 +19,8 @@ from stewart_drake.errors import ConfigurationError
 from stewart_drake.friction import FrictionConfig
 from stewart_drake.gains import ControllerConfig
 from stewart_drake.geometry import PlatformGeometry
+from stewart_drake.leg_pd import four_axis_reference
+from stewart_drake.leg_pd import simulate_leg_pd as run_leg_pd
 from stewart_drake.leg_stiffness import LegStiffnessEstimate, axial_mass, closure_from_leg
 from stewart_drake.plant import DEFAULT_STEP, PlantConfig
 from stewart_drake.runner import run_scenario
