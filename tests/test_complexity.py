@@ -16,6 +16,9 @@ KNOWN = {
     "reproduce.run_all": 23,
     "reproduce._write_report": 18,
     "hold_oscillation.analyse_hold": 19,
+    # issue 7's numba kernels: flat compiled loops (inlined on purpose, for speed)
+    "kernels.forward_kinematics": 22,
+    "kernels.task_space_step": 27,
 }
 
 
