@@ -17,6 +17,8 @@ import numpy as np
 
 from .errors import require
 
+#: The six task-space coordinates, in the order of every pose vector (m, m, m, rad, rad, rad).
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 #: Largest condition number of J at the home pose a geometry may have (the paper's: 16).
 MAX_HOME_CONDITION = 1e3
 

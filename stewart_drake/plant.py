@@ -129,7 +129,7 @@ class PlantConfig:
 #: diverges on the four-axis command, 0.333 ms holds (benchmarks/plant_benchmark.py),
 #: 0.3 ms keeps a margin. Semi-explicit Euler adds no numerical damping (it is
 #: symplectic): the plant's own oscillations keep their amplitude.
-DEFAULT_STEP = 0.003 / 10
+DEFAULT_STEP = SAMPLE_PERIOD / 10
 
 
 def default_simulator_config(config: PlantConfig = None) -> SimulatorConfig:

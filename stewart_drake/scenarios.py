@@ -2,7 +2,10 @@
 ``yaml_load_typed`` (unknown keys and wrong types are refused, naming the key).
 
 A scenario file only lists what differs from the defaults (the paper's platform, sensors,
-estimator and RNTC gains); ``diagrams/*.yaml`` holds one per paper experiment.
+estimator and RNTC gains). The paper's experiments are the named children of one scenario
+library, ``diagrams/scenarios.yaml`` (:func:`load_paper_scenario`, loaded with
+``yaml_load_typed(..., child_name=...)`` as Drake's ``hardware_sim`` does); ``--set
+KEY=VALUE`` overrides (:mod:`.overrides`) apply before the validation.
 """
 
 import dataclasses
@@ -22,21 +25,25 @@ from .faults import FaultConfig, validate_faults
 from .gains import ControllerConfig
 from .geometry import PlatformGeometry
 from .plant import PlantConfig, default_simulator_config
+from .resources import data_dir
 from .sampled import SAMPLE_PERIOD
 from .sensors import LengthSensorConfig, RateGyroConfig
 from .supervisor import SupervisorConfig
 from .validation import check_document, check_name, check_simulator, resolve_csv_file
 from .verdict import RunBounds
 
-#: Where the paper's experiments live (the repository's diagrams/ folder).
-SCENARIO_DIR = Path(__file__).resolve().parent / "data" / "diagrams"  # -> ../diagrams
+#: Where the paper's experiments live: the repository's diagrams/ folder, or the copy a
+#: wheel installs (stewart_drake/resources.py).
+SCENARIO_DIR = data_dir("diagrams")
+#: The scenario library: one named child per paper experiment.
+SCENARIO_LIBRARY = SCENARIO_DIR / "scenarios.yaml"
 
 
 @dataclass
 class LoggingConfig:
     """What a run records (s)."""
 
-    period: float = 0.003  # s, the loggers' publish period: 3 ms / an integer
+    period: float = SAMPLE_PERIOD  # s, the loggers' publish period: 3 ms / an integer
     metrics_start: float = 1.0  # s, errors are measured from here on (after the fade-in)
     save_html_replay: bool = False  # a self-contained Meshcat animation (replay.html)
 
@@ -108,8 +115,12 @@ def _integration_schemes():
     return GetIntegrationSchemes()
 
 
-def load_scenario(path=None, text: str | None = None) -> Scenario:
+def load_scenario(path=None, text: str | None = None, child_name: str | None = None,
+                  overrides=()) -> Scenario:
     """Load and validate a scenario file (or YAML ``text``); missing keys keep defaults.
+    ``child_name``: the scenario of that name in a scenario library (a file of named
+    scenarios); ``overrides``: ``KEY=VALUE`` strings (:mod:`.overrides`), applied before
+    the validation.
 
     A missing or empty file (write ``{}`` for the defaults), a YAML syntax error, a key
     given twice, an unknown key, a wrong type (a quoted number included) or a value out of
@@ -128,9 +139,10 @@ def load_scenario(path=None, text: str | None = None) -> Scenario:
         except (OSError, UnicodeDecodeError) as error:
             raise ConfigurationError(f"{where} is invalid: cannot be read ({error})") from None
     text = "{}" if text is None else text
-    check_document(text, where, Scenario, _field_types)  # empty, duplicate keys, "5"
+    check_document(text, where, Scenario if child_name is None else _library_schema(text),
+                   _field_types)  # empty, duplicate keys, "5"
     try:
-        scenario = _load_typed(text)
+        scenario = _load_typed(text, child_name)
     except ConfigurationError:
         raise
     except yaml.YAMLError as error:
@@ -140,21 +152,57 @@ def load_scenario(path=None, text: str | None = None) -> Scenario:
         raise ConfigurationError(f"{where} is invalid: YAML syntax error{at}: {problem}") \
             from None
     except (RuntimeError, ValueError, TypeError, AssertionError, AttributeError) as error:
-        raise ConfigurationError(f"{where} is invalid: {_explain(text, error)}") from None
+        raise ConfigurationError(f"{where} is invalid: {_explain(text, error, child_name)}") \
+            from None
     resolve_csv_file(scenario.command, path)  # relative to the scenario file's folder
+    if overrides:
+        from .overrides import apply
+        scenario = apply(scenario, overrides)
     scenario.validate()
     return scenario
 
 
-def _load_typed(text: str) -> Scenario:
-    return yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
+def load_paper_scenario(name: str, overrides=()) -> Scenario:
+    """The paper's experiment ``name`` (a child of ``diagrams/scenarios.yaml``), with
+    ``overrides`` applied, validated."""
+    known = paper_scenarios()
+    if name not in known:
+        raise ConfigurationError(f"scenario {name!r} is invalid: no such paper scenario "
+                                 f"(paper scenarios: {', '.join(known)})")
+    return load_scenario(known[name], child_name=name, overrides=overrides)
+
+
+def _load_typed(text: str, child_name: str | None = None) -> Scenario:
+    if child_name is not None:
+        names = library_names(text)
+        if child_name not in names:
+            raise ConfigurationError(f"scenario {child_name!r} is invalid: not in this "
+                                     f"library (its scenarios: {', '.join(names)})")
+    return yaml_load_typed(schema=Scenario, data=text, child_name=child_name,
+                           defaults=Scenario())
+
+
+def _library_schema(text: str):
+    """A dataclass with one Scenario field per child of a library (for check_document)."""
+    try:
+        names = [n for n in library_names(text) if str(n).isidentifier()]
+    except yaml.YAMLError:
+        names = []
+    return dataclasses.make_dataclass("ScenarioLibrary", [(n, Scenario) for n in names])
+
+
+def library_names(text: str) -> list[str]:
+    """The names of the scenarios of a library's YAML ``text``."""
+    data = yaml.safe_load(text)
+    return [k for k, v in data.items() if isinstance(v, dict)] if isinstance(data, dict) \
+        else []
 
 
 def _one_line(error: Exception) -> str:
     return " ".join(str(error).split()) or type(error).__name__
 
 
-def _explain(text: str, error: Exception) -> str:
+def _explain(text: str, error: Exception, child_name: str | None = None) -> str:
     """Drake's message for a refused scenario, prefixed with the key it is about.
 
     Drake names unknown keys but not their parents, and a wrong type only by its value
@@ -165,6 +213,8 @@ def _explain(text: str, error: Exception) -> str:
         data = yaml.safe_load(text)
     except yaml.YAMLError:
         return _one_line(error)
+    if child_name is not None and isinstance(data, dict):
+        data = data.get(child_name)
     if not isinstance(data, dict):
         return f"the top level must be a mapping of scenario keys, not {type(data).__name__}"
     found = _find_refused_entry(data, Scenario, "", lambda value: value)
@@ -227,5 +277,7 @@ def dump_scenario(scenario: Scenario) -> str:
 
 
 def paper_scenarios() -> dict[str, Path]:
-    """The scenario files of the paper's experiments, by name."""
-    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.yaml"))}
+    """The paper's experiments by name -> the library file that holds each (load one with
+    :func:`load_paper_scenario`, or ``load_scenario(path, child_name=name)``)."""
+    return {name: SCENARIO_LIBRARY for name in library_names(SCENARIO_LIBRARY.read_text())}
+

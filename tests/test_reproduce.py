@@ -6,10 +6,11 @@ from __future__ import annotations
 import json
 
 import matplotlib.image as mpimg
+import numpy as np
 import pytest
 
 from stewart_drake import cli, report, reproduce
-from stewart_drake.gains import CONTROLLER_KINDS, ControllerConfig
+from stewart_drake.gains import CONTROLLER_KINDS, PAPER_KV, ControllerConfig
 
 FIGURES = ["fig05_estimator_check.png", "fig06_angular_rate_check.png",
            "fig07_pid_vs_pidffc.png", "fig08_roll_PIDFFC.png", "fig09_roll_NCFFC.png",
@@ -25,6 +26,7 @@ def reproduced(tmp_path_factory):
     return code, out
 
 
+@pytest.mark.slow
 def test_reproduce_exits_zero_and_writes_everything(reproduced):
     code, out = reproduced
     assert code == 0
@@ -35,15 +37,22 @@ def test_reproduce_exits_zero_and_writes_everything(reproduced):
         f"{e}_{c}" for e, c in reproduce.EXTENSION_RUNS}
 
 
+@pytest.mark.slow
 def test_report_json_shape(reproduced):
     _, out = reproduced
     data = json.loads((out / "report.json").read_text())
-    for experiment in ("four_axis", "single_axis_roll"):
+    # Every run follows its command: errors below the commanded amplitudes (four-axis: 5 mm
+    # of heave, 2 deg the smallest angle; roll: 5 deg), and PID is the worst of the four in
+    # rotation (no friction feed-forward, Fig. 7).
+    for experiment, (mm, deg) in (("four_axis", (5.0, 2.0)), ("single_axis_roll", (5.0, 5.0))):
         runs = data["experiments"][experiment]
         assert set(runs) == set(CONTROLLER_KINDS)
         for entry in runs.values():
             assert entry["status"] == "completed"
-            assert 0 < entry["max_translation_mm"] < 50 and 0 < entry["max_rotation_deg"] < 20
+            assert 0 < entry["max_translation_mm"] < mm and 0 < entry["max_rotation_deg"] < deg
+        assert max(runs, key=lambda c: runs[c]["max_rotation_deg"]) == "PID"
+    # Every claim of the table has a verdict (every run it reads completed).
+    assert [r["id"] for r in data["claims"] if r["verdict"] == "no data"] == []
     # Fig. 5: the paper's claim, IK of the estimates within 0.1 % of 435 mm of the encoders.
     assert 0 < data["checks"]["estimator_check"]["max_percent_of_home_length"] < 0.1
     assert set(data["checks"]["angular_rate_check"]["error_deg_s"]["roll"]) == {"max", "rms"}
@@ -58,6 +67,7 @@ def test_report_json_shape(reproduced):
         assert plate < -0.1 and abs(legs) < 0.5 * abs(plate)
 
 
+@pytest.mark.slow
 def test_figures_are_images(reproduced):
     _, out = reproduced
     for name in FIGURES:
@@ -66,6 +76,7 @@ def test_figures_are_images(reproduced):
         assert image[..., :3].std() > 0.05  # something is drawn
 
 
+@pytest.mark.slow
 def test_report_md_has_the_table(reproduced):
     _, out = reproduced
     text = (out / "report.md").read_text()
@@ -76,6 +87,23 @@ def test_report_md_has_the_table(reproduced):
     assert "| four_axis | RNTC | completed |" in text and "| < 0.4 |" in text
     assert "## Reading" in text
     assert "| four-axis | RNTC | plate + legs + rotors |" in text
+
+
+@pytest.mark.slow
+def test_reproduce_exits_1_when_a_run_fails(tmp_path, capsys):
+    """The task-space runs diverge (Kv 100 times the paper's, as in test_cli; at about
+    0.57 s): the job still writes its report, lists them as failed and exits 1."""
+    kv = (100 * np.array(PAPER_KV)).tolist()
+    out = tmp_path / "out"
+    code = cli.main(["reproduce", "--out", str(out), "--duration", "0.8", "--metrics-start",
+                     "0.1", "--jobs", "2", "--no-html", "--set",
+                     f"controller.task_space.Kv={json.dumps(kv)}"])
+    assert code == 1
+    data = json.loads((out / "report.json").read_text())
+    assert data["all_completed"] is False
+    assert {"four_axis/RNTC", "four_axis/NCFFC"} <= set(data["failed_runs"])
+    assert "four_axis/PID" not in data["failed_runs"]  # the joint-space PID has no Kv
+    assert "failed: four_axis_RNTC: diverged" in capsys.readouterr().err
 
 
 def test_reproduce_user_error_writes_nothing(tmp_path, capsys):
@@ -117,14 +145,14 @@ def test_reading_states_a_reproduced_ranking_and_its_ratios():
     assert data["ranking"]["four_axis"]["max_translation_mm"]["NCFFC_over_RNTC"] == \
         pytest.approx(2.0)
     text = " ".join(data["reading"])
-    assert "four-axis (Figs. 11-13), max translational error: the simulation reproduces" \
-        in text.replace("Four-axis", "four-axis")
+    assert "Four-axis, max translational error: RNTC < NCFFC < PIDFFC: holds" in text
     assert "NCFFC/RNTC = 2x" in text and "does NOT" not in text
-    assert "Four-axis RNTC meets the paper's bounds" in text
-    assert "matches the paper's 'slightly worse along the command direction'" in text
-    comparison = data["paper_comparison"]["four_axis"]
-    assert all(m["satisfies_paper_statement"] for c in comparison.values()
-               for m in c.values())
+    assert "Four-axis RNTC, max translational error: holds (0.3 mm; expected < 0.4 mm" in text
+    assert "along roll itself RNTC is slightly worse than the best of the others: holds" \
+        in text
+    verdicts = {r["id"]: r["verdict"] for r in data["claims"]}
+    assert all(verdicts[f"four_axis.bound.{c}.{m}"] == "holds" for c in report.RANKED
+               for m in ("translation", "rotation"))
 
 
 def test_reading_states_a_broken_ranking_and_a_missed_bound():
@@ -134,10 +162,11 @@ def test_reading_states_a_broken_ranking_and_a_missed_bound():
     rank = data["ranking"]["four_axis"]["max_translation_mm"]
     assert rank["reproduces"] is False and rank["order"] == ["PIDFFC", "NCFFC", "RNTC"]
     text = " ".join(data["reading"])
-    assert "does NOT reproduce" in text and "PIDFFC < NCFFC < RNTC" in text
-    assert "Four-axis RNTC misses the paper's bound on the translational error" in text
+    assert "RNTC < NCFFC < PIDFFC: does NOT hold (PIDFFC < NCFFC < RNTC" in text
+    assert "Four-axis RNTC, max translational error: does NOT hold (0.7 mm" in text
     assert "integral action" in text  # PIDFFC ahead of a task-space law
-    assert "also the best" in text  # RNTC best along roll, unlike the paper
+    # RNTC best along roll, unlike the paper
+    assert "slightly worse than the best of the others: does NOT hold" in text
 
 
 FAILED = {"status": "failed"}  # what a run that raised leaves: no metrics at all

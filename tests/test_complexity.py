@@ -1,0 +1,40 @@
+"""Radon's cyclomatic complexity of the package: no function above C (15), except the ones
+listed in KNOWN (each at most its listed value, so it can only shrink)."""
+
+from pathlib import Path
+
+import pytest
+
+radon = pytest.importorskip("radon.complexity")
+
+PACKAGE = Path(__file__).resolve().parents[1] / "stewart_drake"
+LIMIT = 15  # the top of radon's rank C
+#: Functions above the limit, each capped at its present value (module.function).
+KNOWN = {
+    # landed with issue 9 (results never lost) and issue 7 after this test: to be split
+    "results.foreign_entries": 33,
+    "reproduce.run_all": 23,
+    "reproduce._write_report": 18,
+    "hold_oscillation.analyse_hold": 19,
+    # issue 7's numba kernels: flat compiled loops (inlined on purpose, for speed)
+    "kernels.forward_kinematics": 22,
+    "kernels.task_space_step": 27,
+}
+
+
+def complexities() -> dict:
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        module = ".".join(path.relative_to(PACKAGE).with_suffix("").parts)
+        for block in radon.cc_visit(path.read_text()):
+            for item in [block, *getattr(block, "methods", [])]:
+                name = f"{module}.{item.fullname if hasattr(item, 'fullname') else item.name}"
+                out[name] = max(out.get(name, 0), item.complexity)
+    return out
+
+
+def test_no_function_above_rank_c():
+    found = complexities()
+    assert len(found) > 100  # the package was read
+    over = {name: c for name, c in found.items() if c > KNOWN.get(name, LIMIT)}
+    assert not over, f"above C ({LIMIT}): {over}"
