@@ -12,6 +12,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
+from .actuators import ActuatorConfig, Actuators
 from .commands import TaskSpaceCommand, trajectory
 from .controllers import make_controller
 from .estimator import PoseEstimator
@@ -39,6 +40,7 @@ LOGGED = {
     "saturated": ("controller", "saturated"),
     "sliding_variable": ("controller", "sliding_variable"),
     "w2_norm": ("controller", "w2_norm"),
+    "applied_force": ("actuators", "applied_force"),  # what reaches the plant
 }
 
 
@@ -55,10 +57,12 @@ class ClosedLoop:
     estimator: PoseEstimator
     controller: object
     trajectory: object
+    actuators: Actuators = None
     loggers: dict = field(default_factory=dict)
     log_sizes: dict = field(default_factory=dict)  # logged signal -> its size
     visualizer: object = None  # MeshcatVisualizer, when built with a Meshcat
     meshcat: object = None
+    continuous_parts: tuple = ("truth",)  # logged parts whose outputs are not held samples
 
     @property
     def truth(self):
@@ -74,7 +78,9 @@ class ClosedLoop:
         q0, qdot0, _ = self.trajectory.evaluate(0.0)
         plant_context = self.platform.plant.GetMyMutableContextFromRoot(root_context)
         if self.platform.config.closure == "bushing" and not np.any(qdot0):
-            self.platform.static_balance(plant_context, q0)
+            force = self.platform.static_balance(plant_context, q0)
+            self.actuators.set_initial_force(
+                self.actuators.GetMyMutableContextFromRoot(root_context), force)
         else:
             self.platform.set_task_state(plant_context, q0, qdot0)
         self.estimator.set_initial_pose(
@@ -99,7 +105,8 @@ class ClosedLoop:
             size = self.log_sizes[name]
             signal = data[:, start:start + size]
             start += size
-            out[name] = (signal[1:rows + 1] if part != "truth" and len(data) > 1
+            held = part not in self.continuous_parts
+            out[name] = (signal[1:rows + 1] if held and len(data) > 1
                          else signal[:rows]).copy()
         return out
 
@@ -114,14 +121,15 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     of ``q_hat``, ``qdot_hat``, ``lengths_hat``, ``length_rates_hat``, and the outputs of
     :data:`.controllers.OUTPUTS` (``force``, ``saturated``, ...)."""
     scenario.validate()
-    g = scenario.geometry
+    g = scenario.geometry  # the nominal geometry: what the controllers know
     builder = DiagramBuilder()
-    platform = add_stewart_platform(builder, g, scenario.plant)
+    platform = add_stewart_platform(builder, scenario.plant_geometry, scenario.plant)
     traj = trajectory(scenario.command, g)
     q0 = traj.evaluate(0.0)[0]
     command = builder.AddNamedSystem("command", TaskSpaceCommand(traj))
     sensor = builder.AddNamedSystem("length_sensor", LengthSensor(
-        scenario.length_sensor, inverse_kinematics(g, q0)))
+        scenario.length_sensor, inverse_kinematics(platform.geometry, q0),
+        reference_length=g.home_length))
     gyro = builder.AddNamedSystem("rate_gyro", RateGyro(scenario.rate_gyro))
     estimator = builder.AddNamedSystem("estimator", PoseEstimator(
         g, scenario.estimator, initial_pose=q0))
@@ -137,9 +145,12 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
         if controller.HasInputPort(port):
             builder.Connect(estimator.GetOutputPort(port), controller.GetInputPort(port))
     builder.Connect(command.GetOutputPort("reference"), controller.GetInputPort("reference"))
-    builder.Connect(controller.GetOutputPort("force"), platform.force_input)
+    fixed_step = 0.0 if scenario.simulator.use_error_control else (
+        scenario.simulator.max_step_size)
+    actuators = connect_force_path(builder, controller.GetOutputPort("force"),
+                                   scenario.actuators, platform.force_input, fixed_step)
     parts = dict(command=command, truth=truth, sensor=sensor, gyro=gyro, estimator=estimator,
-                 controller=controller)
+                 controller=controller, actuators=actuators)
     # One logger for everything (a Multiplexer in front): every extra logger would cost
     # the simulator per integrator step, not per sample.
     ports = [parts[part].GetOutputPort(port) for part, port in LOGGED.values()]
@@ -155,6 +166,18 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
         visualizer = add_visualizer(builder, platform.scene_graph, meshcat)
     diagram = builder.Build()
     diagram.set_name(f"stewart_closed_loop_{controller.get_name()}")
+    continuous = ("truth", "actuators") if scenario.actuators.is_continuous else ("truth",)
     return ClosedLoop(scenario, diagram, platform, command, sensor, gyro, estimator,
-                      controller, traj, loggers=loggers, log_sizes=log_sizes,
-                      visualizer=visualizer, meshcat=meshcat)
+                      controller, traj, actuators=actuators, loggers=loggers,
+                      log_sizes=log_sizes, visualizer=visualizer, meshcat=meshcat,
+                      continuous_parts=continuous)
+
+
+def connect_force_path(builder, commanded_force, config: ActuatorConfig, plant_input,
+                       integrator_step: float = 0.0):
+    """Commanded force -> :class:`.actuators.Actuators` -> the plant's actuation input.
+    Returns the actuators (their ``applied_force`` is what the plant receives)."""
+    actuators = builder.AddSystem(Actuators(config, integrator_step))
+    builder.Connect(commanded_force, actuators.GetInputPort("commanded_force"))
+    builder.Connect(actuators.GetOutputPort("applied_force"), plant_input)
+    return actuators

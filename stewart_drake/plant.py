@@ -52,6 +52,7 @@ from .model import (
     leg_home_rotations,
     model_sdf,
 )
+from .plant_errors import CalibrationErrors, ModelErrors
 
 
 @dataclass
@@ -69,8 +70,13 @@ class PlantConfig:
     # of mass is payload_height above the plate.
     payload_mass: float = 0.0  # kg
     payload_height: float = 0.1  # m
+    payload_com_offset: list[float] = field(default_factory=lambda: [0.0, 0.0])  # m, x y in U
+    payload_inertia_scale: float = 1.0  # times the solid cylinder's rotational inertia
     friction: FrictionConfig = field(default_factory=FrictionConfig)
     end_stops: EndStopConfig = field(default_factory=EndStopConfig)
+    # Plant-only deviations from scenario.geometry (see plant_errors.plant_geometry).
+    calibration: CalibrationErrors = field(default_factory=CalibrationErrors)
+    model_errors: ModelErrors = field(default_factory=ModelErrors)
 
     def __post_init__(self):
         self.validate()
@@ -85,8 +91,18 @@ class PlantConfig:
                 f"{prefix}.payload_mass", self.payload_mass, "[0, 200] kg")
         require(math.isfinite(self.payload_height) and 0.01 <= self.payload_height <= 0.5,
                 f"{prefix}.payload_height", self.payload_height, "[0.01, 0.5] m")
+        require(len(self.payload_com_offset) == 2, f"{prefix}.payload_com_offset",
+                self.payload_com_offset, "2 values [x, y] (m)")
+        for i, value in enumerate(self.payload_com_offset):
+            require(math.isfinite(value) and abs(value) <= 0.2,
+                    f"{prefix}.payload_com_offset[{i}]", value, "[-0.2, 0.2] m")
+        require(math.isfinite(self.payload_inertia_scale)
+                and 0.1 <= self.payload_inertia_scale <= 10.0,
+                f"{prefix}.payload_inertia_scale", self.payload_inertia_scale, "[0.1, 10]")
         self.friction.validate(f"{prefix}.friction")
         self.end_stops.validate(f"{prefix}.end_stops")
+        self.calibration.validate(f"{prefix}.calibration")
+        self.model_errors.validate(f"{prefix}.model_errors")
 
     @property
     def bushing(self) -> BushingParameters:
@@ -443,10 +459,15 @@ def _add_payload(plant, scene_graph, model, config: PlantConfig) -> None:
     height = 2.0 * config.payload_height
     inertia = SpatialInertia.SolidCylinderWithMass(config.payload_mass, PAYLOAD_RADIUS,
                                                    height, [0.0, 0.0, 1.0])
+    if config.payload_inertia_scale != 1.0:
+        inertia = SpatialInertia.MakeFromCentralInertia(
+            config.payload_mass, np.zeros(3),
+            inertia.CalcRotationalInertia() * config.payload_inertia_scale)
     payload = plant.AddRigidBody("payload", model, inertia)
     plate = plant.GetBodyByName("top_plate", model)
+    x, y = config.payload_com_offset
     plant.WeldFrames(plate.body_frame(), payload.body_frame(),
-                     RigidTransform([0.0, 0.0, config.payload_height]))
+                     RigidTransform([x, y, config.payload_height]))
     plant.RegisterVisualGeometry(payload, RigidTransform(), Cylinder(PAYLOAD_RADIUS, height),
                                  "payload", [0.3, 0.6, 0.3, 1.0])
 

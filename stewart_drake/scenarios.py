@@ -15,14 +15,17 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
+from .actuators import ActuatorConfig
 from .commands import CommandConfig, check_command_in_workspace, trajectory
 from .errors import ConfigurationError, require
 from .estimator import EstimatorConfig
 from .gains import ControllerConfig
 from .geometry import PlatformGeometry
 from .plant import PlantConfig, default_simulator_config
+from .plant_errors import plant_geometry
 from .sampled import SAMPLE_PERIOD
 from .sensors import LengthSensorConfig, RateGyroConfig
+from .uncertainty import UncertaintyConfig
 
 #: Where the paper's experiments live (the repository's diagrams/ folder).
 SCENARIO_DIR = Path(__file__).resolve().parent / "data" / "diagrams"  # -> ../diagrams
@@ -62,6 +65,18 @@ class Scenario:
     command: CommandConfig = field(default_factory=CommandConfig)
     simulator: SimulatorConfig = field(default_factory=default_simulator_config)
     logging: LoggingConfig = field(default_factory=LoggingConfig)
+    # The drives between the force command and the plant (identity by default).
+    actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
+    # Distributions over the plant-side fields, for studies (stewart_drake.study); a run
+    # of this scenario alone uses the values as written and ignores it.
+    uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
+
+    @property
+    def plant_geometry(self) -> PlatformGeometry:
+        """The geometry the plant is built from: ``geometry`` with the plant's calibration
+        and model errors (:func:`.plant_errors.plant_geometry`); the controllers, the
+        estimator and the feed-forward keep ``geometry``."""
+        return plant_geometry(self.geometry, self.plant.calibration, self.plant.model_errors)
 
     def validate(self) -> None:
         """Check every part, the command against the workspace included, before any
@@ -93,6 +108,16 @@ class Scenario:
                 self.simulator.max_step_size, "(0, 0.1] s")
         check_command_in_workspace(self.geometry, trajectory(self.command, self.geometry),
                                    self.duration)
+        self.actuators.validate("actuators")
+        real = self.plant_geometry
+        if real is not self.geometry:  # the plant's own legs must reach the command too
+            try:
+                check_command_in_workspace(real, trajectory(self.command, self.geometry),
+                                           self.duration)
+            except ConfigurationError as error:
+                raise ConfigurationError(
+                    f"plant.calibration / plant.model_errors: {error}") from None
+        self.uncertainty.validate(self)
 
 
 def _integration_schemes():

@@ -17,7 +17,7 @@ seed and does not depend on how often outputs are evaluated. The sequence repeat
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -54,6 +54,12 @@ class LengthSensorConfig:
     resolution: float = 2.5e-6
     noise_std: float = 2e-6
     seed: int = 0
+    # Each encoder's calibration (the estimator does not know it): the reading is
+    # reference_length + (1 + scale_errors) (l - reference_length) + zero_offsets + biases,
+    # reference_length being the nominal home length the encoders are homed to.
+    zero_offsets: list[float] = field(default_factory=lambda: [0.0] * 6)  # m, homing error
+    scale_errors: list[float] = field(default_factory=lambda: [0.0] * 6)  # relative
+    biases: list[float] = field(default_factory=lambda: [0.0] * 6)  # m, electronic offset
 
     def __post_init__(self):
         self.validate()
@@ -62,6 +68,19 @@ class LengthSensorConfig:
         _validate_sampling(prefix, self.period, self.noise_std, self.seed)
         require(math.isfinite(self.resolution) and 0 <= self.resolution <= 1e-3,
                 f"{prefix}.resolution", self.resolution, "[0, 1e-3] m")
+        for name, limit, unit in (("zero_offsets", 0.005, "m"), ("scale_errors", 0.1, ""),
+                                  ("biases", 0.005, "m")):
+            values = getattr(self, name)
+            require(len(values) == 6, f"{prefix}.{name}", values, "a list of 6 values")
+            for i, value in enumerate(values):
+                require(math.isfinite(value) and abs(value) <= limit, f"{prefix}.{name}[{i}]",
+                        value, f"[-{limit:g}, {limit:g}] {unit}".rstrip())
+
+    @property
+    def is_ideal(self) -> bool:
+        """True when every encoder reads the true length (no offset, scale or bias)."""
+        return not (np.any(self.zero_offsets) or np.any(self.scale_errors)
+                    or np.any(self.biases))
 
 
 @dataclass
@@ -149,11 +168,16 @@ class LengthSensor(_SampleAndHoldSensor):
     the initial state (so nothing downstream sees a made-up value at t = 0).
     """
 
-    def __init__(self, config: LengthSensorConfig | None = None, initial_lengths=None):
+    def __init__(self, config: LengthSensorConfig | None = None, initial_lengths=None,
+                 reference_length: float = 0.435):
         super().__init__()
         self.config = config if config is not None else LengthSensorConfig()
         self.config.validate()  # again: a YAML loader sets fields after __post_init__
         self._resolution = self.config.resolution
+        c = self.config
+        self._calibration = None if c.is_ideal else (
+            float(reference_length), 1.0 + np.asarray(c.scale_errors, dtype=float),
+            np.asarray(c.zero_offsets, dtype=float) + np.asarray(c.biases, dtype=float))
         self.DeclareVectorInputPort("true_lengths", 6)
         self._declare_sensor("measured_lengths", 6, self.config.period,
                              self.config.noise_std, self.config.seed,
@@ -165,7 +189,11 @@ class LengthSensor(_SampleAndHoldSensor):
         self.set_held_value(context, lengths)
 
     def _true_value(self, context) -> np.ndarray:
-        return self.get_input_port(0).Eval(context)
+        lengths = self.get_input_port(0).Eval(context)
+        if self._calibration is None:
+            return lengths
+        reference, scale, offset = self._calibration
+        return reference + scale * (lengths - reference) + offset
 
     def _digitise(self, value: np.ndarray) -> np.ndarray:
         return quantise(value, self._resolution)
