@@ -84,13 +84,12 @@ class Actuators(Diagram):
         self._delays, self._lag = [], None
         stages = []
         if c.latency_samples > 0:
-            # A hold sampling at t_k takes the command held before t_k's updates, the one
-            # of t_{k-1}: one sample of latency. Each further sample is a delay step.
+            # A stage sampling at t_k takes the command held before t_k's updates, the one
+            # of t_{k-1}: a hold is one sample of latency; DiscreteTimeDelay(n) holds
+            # n + 1 samples (its own sampling included).
             self._delays.append(builder.AddNamedSystem(
-                "latency_hold", ZeroOrderHold(SAMPLE_PERIOD, 6)))
-            if c.latency_samples > 1:
-                self._delays.append(builder.AddNamedSystem(
-                    "latency", DiscreteTimeDelay(SAMPLE_PERIOD, c.latency_samples - 1, 6)))
+                "latency", ZeroOrderHold(SAMPLE_PERIOD, 6) if c.latency_samples == 1 else
+                DiscreteTimeDelay(SAMPLE_PERIOD, c.latency_samples - 1, 6)))
             stages += self._delays
         if np.any(c.gain_errors):
             stages.append(builder.AddNamedSystem("amplifier_gain", Gain(self._gain)))

@@ -7,6 +7,7 @@ one line ``stewart-drake: error: ...`` before anything is written.
 
 import argparse
 import shutil
+import signal
 import sys
 import time
 from importlib.metadata import PackageNotFoundError, version
@@ -232,6 +233,76 @@ def cmd_diagram(args) -> int:
 
 
 # ------------------------------------------------------------------------------------------
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is invalid: allowed an integer >= 1")
+    return value
+
+
+def _index(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is invalid: allowed an integer >= 0")
+    return value
+
+
+def cmd_study(args) -> int:
+    from .study import load_study, run_study
+    from .study.run import default_out_dir, write_sample_files
+    study = load_study(args.study, samples=args.samples)  # every check before any run
+    out = Path(args.out) if args.out else default_out_dir(study)
+    if args.write_sample:
+        for path, command in write_sample_files(study, out, args.write_sample):
+            print(f"wrote {path}\n  rerun: {command}")
+        return 0
+    bar = ProgressBar(study.config.samples * len(study.config.controllers),
+                      f"study {study.config.name}")
+    first, step = [None], max(1, study.config.samples * len(study.config.controllers) // 20)
+
+    def progress(done, total, row):
+        if first[0] is None:
+            first[0] = (done - 1, time.perf_counter())
+        start_done, start = first[0]
+        rate = (done - start_done) / max(time.perf_counter() - start, 1e-9)
+        eta = (total - done) / rate if rate > 0 else float("nan")
+        note = (f"ETA {eta:6.0f} s, last: sample {row['sample']} {row['controller']} "
+                f"{row['status']}") if bar.tty or done % step == 0 or done == total else ""
+        bar.update(done, note=note, count=f"{done}/{total} runs")
+
+    def terminate(signum, frame):  # a kill (SIGTERM) stops like Ctrl-C: the store is kept
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        result = run_study(study, out, scheduler=args.scheduler, workers=args.workers,
+                           progress=progress, report=not args.no_report)
+    except KeyboardInterrupt:
+        bar.close()
+        sys.stderr.write(f"{PROG}: interrupted; the finished runs are kept in {out}: run the "
+                         "same command again to finish the study\n")
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    bar.close()
+    print(f"study {study.config.name}: {result.runs_new} runs now, {result.runs_done_before} "
+          f"found in the store, {result.runs_total} in all, {result.wall_time_s:.1f} s; "
+          f"status {result.statuses}")
+    if result.report:
+        for m, v in result.report["verdict"].items():
+            lo, hi = v["ci95"]
+            print(f"  {v['order']} on {m}: {100 * v['fraction']:.1f} % of samples "
+                  f"(95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)")
+        print(f"report: {out / 'report.md'}")
+    return RUN_FAILED if result.statuses.get("failed") else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG, description="Drake digital twin of a 6-DOF Stewart platform (RNTC, "
@@ -278,6 +349,27 @@ def build_parser() -> argparse.ArgumentParser:
                                                           "the defaults, RNTC)")
     p.add_argument("--max-depth", type=int, default=2, help="subsystem depth drawn (2)")
     p.set_defaults(func=cmd_diagram)
+
+    p = sub.add_parser("study", help="a robustness study: many runs of one scenario, each "
+                       "plant drawn from its uncertainty, under every controller, on Dask",
+                       description="Run a study file (see diagrams/robustness.yaml) on a "
+                       "Dask LocalCluster (one single-threaded worker per core) or on a "
+                       "running scheduler; rows are stored as they arrive (Parquet), and "
+                       "running the same command again finishes an interrupted study.")
+    p.add_argument("study", metavar="STUDY", help="study file (YAML)")
+    p.add_argument("--samples", type=_count, metavar="N", help="number of samples, instead "
+                   "of the file's")
+    p.add_argument("--out", metavar="DIR", help="the study's folder (default: "
+                   "results/studies/<name>); must be empty or this study's own")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, e.g. "
+                   "tcp://127.0.0.1:8786 (default: a LocalCluster)")
+    p.add_argument("--workers", type=_count, metavar="N",
+                   help="LocalCluster worker processes (default: one per core)")
+    p.add_argument("--write-sample", type=_index, nargs="+", metavar="K",
+                   help="only write the scenario file of sample K (one plain scenario that "
+                        "`simulate` runs) into DIR/samples/ and print its rerun command")
+    p.add_argument("--no-report", action="store_true", help="store the runs only")
+    p.set_defaults(func=cmd_study)
 
     p = sub.add_parser("validate", help="load and check a scenario file only",
                        description="Load and validate a scenario; print OK or the error.")

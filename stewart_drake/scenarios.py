@@ -234,5 +234,15 @@ def dump_scenario(scenario: Scenario) -> str:
 
 
 def paper_scenarios() -> dict[str, Path]:
-    """The scenario files of the paper's experiments, by name."""
-    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.yaml"))}
+    """The scenario files of the paper's experiments, by name (study files, which hold a
+    ``study:`` mapping, are not scenarios and are left out)."""
+    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.yaml")) if not is_study_file(p)}
+
+
+def is_study_file(path) -> bool:
+    """True for a study file (see :mod:`.study.spec`): a top-level ``study:`` key."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError):
+        return False
+    return isinstance(data, dict) and "study" in data

@@ -17,7 +17,7 @@ from stewart_drake.commands import four_axis_command
 from stewart_drake.estimator import PoseEstimator
 from stewart_drake.runner import RunResult, run_scenario, save_results
 from stewart_drake.sampled import SAMPLE_PERIOD
-from stewart_drake.scenarios import LoggingConfig, Scenario, load_scenario
+from stewart_drake.scenarios import LoggingConfig, Scenario, is_study_file, load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -185,7 +185,8 @@ def test_failed_run_keeps_the_logs_up_to_the_failure(tmp_path, monkeypatch):
 # --------------------------------------------------------------------------------------
 # Every scenario file in diagrams/
 # --------------------------------------------------------------------------------------
-SCENARIO_FILES = sorted((REPO / "diagrams").glob("*.yaml"))
+SCENARIO_FILES = sorted(p for p in (REPO / "diagrams").glob("*.yaml")
+                        if not is_study_file(p))  # study files: tests/test_study.py
 
 
 def test_the_paper_scenarios_are_there():

@@ -85,3 +85,26 @@ def run_study(study, out_dir=None, samples: int | None = None, scheduler: str | 
         from .report import write_report
         result.report = write_report(out_dir, study=study, table=table)
     return result
+
+
+def write_sample_files(study: Study, out_dir, indices) -> list[tuple[Path, str]]:
+    """Write the scenario file of each sample of ``indices`` into ``out_dir/samples/``
+    (the study's folder, created or checked like the store); returns ``(path, the command
+    that reruns it)`` for each."""
+    from .sampling import draw_sample
+    from .store import ResultStore, _write_text
+    out_dir = Path(out_dir)
+    ResultStore(out_dir, study)  # refuses a folder that is not this study's
+    folder = out_dir / "samples"
+    folder.mkdir(exist_ok=True)
+    written = []
+    for k in indices:
+        sample = draw_sample(study, k)
+        sample.scenario.validate()
+        path = folder / f"sample_{k:05d}.yaml"
+        controller = study.config.controllers[0]
+        _write_text(path, f"# Sample {k} of study {study.config.name!r} (seed "
+                    f"{study.config.seed}), uncertainty resolved: {sample.parameters}\n"
+                    .replace(", '", ",\n#   '") + sample.scenario_text(controller))
+        written.append((path, f"stewart-drake simulate {path} --controller {controller}"))
+    return written

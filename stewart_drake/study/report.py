@@ -1,0 +1,389 @@
+"""The report of a study (``report.md``, ``report.json``, PNGs) from its store.
+
+* distributions: per controller, max and RMS translation and rotation errors (box plots
+  and empirical CDFs), with p50 / p90 / p99 / max; a run that did not complete counts as
+  worse than any that did (its error is +inf in the ranks and the ECDF never reaches 1);
+* the paired verdict on the paper's claim (Sec. 5: RNTC < NCFFC < PIDFFC), per sample
+  on the same plant, for translation and for rotation, with a Wilson 95 % interval;
+* sensitivity: Spearman's rank correlation of every sampled parameter (and of each
+  uncertain list's mean and RMS) with each controller's error and with the paired margins,
+  and scatter plots of the three strongest;
+* the worst samples, with the commands that rerun each as one ``simulate``.
+"""
+
+import json
+import math
+import re
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pyarrow.parquet as pq  # noqa: E402
+
+from .execution import PARAMETER_PREFIX  # noqa: E402
+from .store import MANIFEST, RUNS  # noqa: E402
+
+METRICS = {  # column -> (label, unit)
+    "max_translation_mm": ("max translation error", "mm"),
+    "max_rotation_deg": ("max rotation error", "deg"),
+    "rms_translation_mm": ("RMS translation error", "mm"),
+    "rms_rotation_deg": ("RMS rotation error", "deg"),
+}
+CLAIM = ("RNTC", "NCFFC", "PIDFFC")  # the paper's ranking, best first
+QUANTILES = (50, 90, 99)
+Z95 = 1.959963984540054
+DPI = 110
+WORST = 5
+_GROUP = re.compile(r"\[\d+\]")
+
+
+# -- data -------------------------------------------------------------------------------
+def load_table(out_dir):
+    """``(manifest, rows)``: the study's ``study.json`` and its runs as ``{column: numpy
+    array}`` (each (sample, controller) pair once)."""
+    out_dir = Path(out_dir)
+    manifest = json.loads((out_dir / MANIFEST).read_text())
+    parts = sorted((out_dir / RUNS).glob("part-*.parquet"))
+    import pyarrow as pa
+    table = pa.concat_tables([pq.read_table(p) for p in parts], promote_options="permissive")
+    return manifest, _columns(table)
+
+
+def _columns(table) -> dict:
+    out = {}
+    seen, keep = set(), []
+    samples = table.column("sample").to_pylist()
+    controllers = table.column("controller").to_pylist()
+    for i, key in enumerate(zip(samples, controllers)):
+        if key not in seen:
+            seen.add(key)
+            keep.append(i)
+    for name in table.column_names:
+        values = table.column(name).to_pylist()
+        values = [values[i] for i in keep]
+        out[name] = np.array(values, dtype=object if isinstance(values[0] if values else 0.0,
+                                                                str) else float)
+    out["sample"] = out["sample"].astype(int)
+    return out
+
+
+def by_sample(rows: dict, controller: str, metric: str, samples: np.ndarray) -> np.ndarray:
+    """``metric`` of ``controller`` for each of ``samples``; +inf where the run did not
+    complete (or is missing)."""
+    value = {int(s): (v if st == "completed" and math.isfinite(v) else math.inf)
+             for s, c, st, v in zip(rows["sample"], rows["controller"], rows["status"],
+                                    rows.get(metric, np.full(len(rows["sample"]), np.nan)))
+             if c == controller}
+    return np.array([value.get(int(s), math.inf) for s in samples])
+
+
+def parameter_columns(rows: dict) -> dict:
+    """Sampled parameters (name -> per-sample array over ``samples(rows)``), with the mean
+    and RMS of each uncertain list (``key[mean]``, ``key[rms]``)."""
+    samples = sample_ids(rows)
+    first = {}
+    for i, s in enumerate(rows["sample"]):
+        first.setdefault(int(s), i)
+    index = np.array([first[int(s)] for s in samples])
+    params = {name[len(PARAMETER_PREFIX):]: np.asarray(rows[name][index], dtype=float)
+              for name in rows if name.startswith(PARAMETER_PREFIX)}
+    groups = {}
+    for name, values in params.items():
+        base = _GROUP.sub("", name) if "[" in name else None
+        if base:
+            groups.setdefault(base, []).append(values)
+    out = {k: v for k, v in params.items()
+           if np.isfinite(v).sum() > 1 and np.ptp(v[np.isfinite(v)]) > 0}
+    for base, members in groups.items():
+        if len(members) > 1:
+            stack = np.vstack(members)
+            out[f"{base}[mean]"] = stack.mean(axis=0)
+            out[f"{base}[rms]"] = np.sqrt((stack ** 2).mean(axis=0))
+    return out
+
+
+def sample_ids(rows: dict) -> np.ndarray:
+    return np.unique(rows["sample"])
+
+
+def wilson(successes: int, trials: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion."""
+    if trials == 0:
+        return 0.0, 1.0
+    p = successes / trials
+    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / (
+        1 + z * z / trials)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def verdict(rows: dict, metric: str, order=CLAIM) -> dict:
+    """The fraction of samples in which ``order[0] < order[1] < ...`` on ``metric``, its
+    Wilson 95 % interval, and the fraction of each adjacent pair."""
+    samples = sample_ids(rows)
+    values = [by_sample(rows, c, metric, samples) for c in order]
+    holds = np.ones(len(samples), dtype=bool)
+    pairs = {}
+    for a, b, va, vb in zip(order, order[1:], values, values[1:]):
+        less = va < vb
+        holds &= less
+        pairs[f"{a} < {b}"] = _fraction(int(less.sum()), len(samples))
+    pairs[f"{order[0]} < {order[-1]}"] = _fraction(int((values[0] < values[-1]).sum()),
+                                                   len(samples))
+    return {"metric": metric, "order": " < ".join(order),
+            **_fraction(int(holds.sum()), len(samples)), "pairs": pairs}
+
+
+def _fraction(k: int, n: int) -> dict:
+    lo, hi = wilson(k, n)
+    return {"count": k, "samples": n, "fraction": k / n if n else math.nan,
+            "ci95": [lo, hi]}
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> float:
+    """Spearman's rank correlation (average ranks for ties; +inf ranks last)."""
+    from scipy.stats import rankdata
+    if len(x) < 3 or np.ptp(x) == 0:
+        return math.nan
+    rx, ry = rankdata(x), rankdata(np.where(np.isfinite(y), y, np.inf))
+    if np.ptp(ry) == 0:
+        return math.nan
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def sensitivity(rows: dict, controllers, metric: str) -> dict:
+    """``{target: [(parameter, rho), ...] strongest first}``: each controller's ``metric``
+    and each adjacent pair's margin ``log(metric_b / metric_a)`` (positive: a is better)."""
+    samples = sample_ids(rows)
+    params = parameter_columns(rows)
+    targets = {c: by_sample(rows, c, metric, samples) for c in controllers}
+    claim = [c for c in CLAIM if c in controllers]
+    for a, b in zip(claim, claim[1:]):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            targets[f"margin {b}/{a}"] = np.log(targets[b] / targets[a])
+    out = {}
+    for target, y in targets.items():
+        ranked = [(name, spearman(x, y)) for name, x in params.items()]
+        ranked = [r for r in ranked if math.isfinite(r[1])]
+        out[target] = sorted(ranked, key=lambda r: -abs(r[1]))
+    return out
+
+
+def quantiles(values: np.ndarray) -> dict:
+    done = values[np.isfinite(values)]
+    out = {f"p{q}": float(np.percentile(values, q, method="inverted_cdf"))
+           if len(values) else math.nan for q in QUANTILES}
+    out["max"] = float(np.max(values)) if len(values) else math.nan
+    out["completed"] = int(len(done))
+    return out
+
+
+# -- figures ----------------------------------------------------------------------------
+def _save(fig, path: Path) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path.name
+
+
+def plot_distributions(rows: dict, controllers, out_dir: Path) -> list[str]:
+    """Box plots and empirical CDFs of the four error metrics (one PNG each kind)."""
+    samples = sample_ids(rows)
+    names = []
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.8))
+    for ax, (metric, (label, unit)) in zip(axes, METRICS.items()):
+        data = [by_sample(rows, c, metric, samples) for c in controllers]
+        ax.boxplot([d[np.isfinite(d)] for d in data], tick_labels=controllers, whis=(1, 99),
+                   showfliers=True)
+        ax.set_yscale("log")
+        ax.set_title(label)
+        ax.set_ylabel(unit)
+        ax.grid(alpha=0.3)
+    names.append(_save(fig, out_dir / "distributions_box.png"))
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.8))
+    for ax, (metric, (label, unit)) in zip(axes, METRICS.items()):
+        for c in controllers:
+            d = np.sort(by_sample(rows, c, metric, samples))
+            ax.step(d[np.isfinite(d)], np.arange(1, np.isfinite(d).sum() + 1) / len(d),
+                    where="post", label=c)
+        ax.set_xscale("log")
+        ax.set_title(f"ECDF: {label}")
+        ax.set_xlabel(unit)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("fraction of samples")
+    axes[0].legend()
+    names.append(_save(fig, out_dir / "distributions_ecdf.png"))
+    return names
+
+
+def plot_sensitivity(rows: dict, sens: dict, metric: str, out_dir: Path,
+                     targets=None) -> list[str]:
+    """For each target, the three strongest parameters against it (one PNG per metric)."""
+    samples = sample_ids(rows)
+    params = parameter_columns(rows)
+    targets = list(sens) if targets is None else targets
+    fig, axes = plt.subplots(len(targets), 3, figsize=(12, 3.0 * len(targets)), squeeze=False)
+    for row_axes, target in zip(axes, targets):
+        if target.startswith("margin "):
+            b, a = target[len("margin "):].split("/")
+            with np.errstate(divide="ignore", invalid="ignore"):
+                y = np.log(by_sample(rows, b, metric, samples) / by_sample(
+                    rows, a, metric, samples))
+            ylabel = f"log({b}/{a})"
+        else:
+            y = by_sample(rows, target, metric, samples)
+            ylabel = f"{target} {METRICS[metric][1]}"
+        for ax, (name, rho) in zip(row_axes, sens[target][:3] + [("", math.nan)] * 3):
+            if not name:
+                ax.axis("off")
+                continue
+            x = params[name]
+            ok = np.isfinite(y)
+            ax.scatter(x[ok], y[ok], s=8, alpha=0.6)
+            ax.set_xlabel(name, fontsize=8)
+            ax.set_ylabel(ylabel, fontsize=8)
+            ax.set_title(f"rho = {rho:+.2f}", fontsize=9)
+            ax.grid(alpha=0.3)
+    fig.suptitle(f"Sensitivity of {METRICS[metric][0]}: the three strongest parameters")
+    return [_save(fig, out_dir / f"sensitivity_{metric}.png")]
+
+
+# -- the report -------------------------------------------------------------------------
+def rerun_commands(manifest: dict, out_dir: Path, sample: int, controller: str) -> list[str]:
+    study = manifest.get("source") or "STUDY.yaml"
+    path = out_dir / "samples" / f"sample_{sample:05d}.yaml"
+    return [f"stewart-drake study {study} --out {out_dir} --write-sample {sample}",
+            f"stewart-drake simulate {path} --controller {controller}"]
+
+
+def summarize_study(out_dir, study=None, table=None) -> dict:
+    """Everything the report shows, as a JSON-ready dict."""
+    out_dir = Path(out_dir)
+    manifest, rows = load_table(out_dir)
+    if table is not None:
+        rows = _columns(table)
+    controllers = list(manifest["controllers"])
+    samples = sample_ids(rows)
+    statuses = {}
+    for c, st in zip(rows["controller"], rows["status"]):
+        statuses.setdefault(c, {}).setdefault(st, 0)
+        statuses[c][st] += 1
+    distributions = {c: {m: quantiles(by_sample(rows, c, m, samples)) for m in METRICS}
+                     for c in controllers}
+    claim = [c for c in CLAIM if c in controllers]
+    verdicts = {}
+    if len(claim) >= 2:
+        for m in ("max_translation_mm", "max_rotation_deg", "rms_translation_mm",
+                  "rms_rotation_deg"):
+            verdicts[m] = verdict(rows, m, claim)
+    sens = {m: sensitivity(rows, controllers, m) for m in ("max_translation_mm",
+                                                             "max_rotation_deg")}
+    worst = {}
+    for c in controllers:
+        values = by_sample(rows, c, "max_translation_mm", samples)
+        order = np.argsort(-np.where(np.isfinite(values), values, 1e300))[:WORST]
+        worst[c] = [{"sample": int(samples[i]), "max_translation_mm": float(values[i]),
+                     "max_rotation_deg": float(by_sample(rows, c, "max_rotation_deg",
+                                                         samples)[i]),
+                     "commands": rerun_commands(manifest, out_dir, int(samples[i]), c)}
+                    for i in order]
+    return {"name": manifest.get("name"), "fingerprint": manifest.get("fingerprint"),
+            "base": manifest.get("base"), "seed": manifest.get("seed"),
+            "controllers": controllers, "samples": int(len(samples)),
+            "runs": int(len(rows["sample"])), "statuses": statuses,
+            "distributions": distributions, "verdict": verdicts,
+            "sensitivity": {m: {t: [[n, r] for n, r in ranked[:10]]
+                                for t, ranked in s.items()} for m, s in sens.items()},
+            "worst": worst,
+            "wall_time_s": _stats(rows.get("wall_time_s")),
+            "task_wall_time_s": _stats(rows.get("task_wall_time_s"))}
+
+
+def _stats(values) -> dict:
+    if values is None:
+        return {}
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return {"mean": float(v.mean()), "total": float(v.sum())} if len(v) else {}
+
+
+def write_report(out_dir, study=None, table=None) -> dict:
+    """Write ``report.json``, ``report.md`` and the PNGs into the study's folder; returns
+    the report's dict."""
+    out_dir = Path(out_dir)
+    report = summarize_study(out_dir, study, table)
+    manifest, rows = load_table(out_dir)
+    controllers = report["controllers"]
+    figures = plot_distributions(rows, controllers, out_dir)
+    for metric in ("max_translation_mm", "max_rotation_deg"):
+        figures += plot_sensitivity(rows, sensitivity(rows, controllers, metric), metric,
+                                    out_dir)
+    report["figures"] = figures
+    (out_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    (out_dir / "report.md").write_text(markdown(report))
+    return report
+
+
+def _pct(f: dict) -> str:
+    lo, hi = f["ci95"]
+    return f"{100 * f['fraction']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] ({f['count']}/" \
+           f"{f['samples']})"
+
+
+def markdown(report: dict) -> str:
+    lines = [f"# Study `{report['name']}`", "",
+             f"Base scenario `{report['base']}`, {report['samples']} samples x "
+             f"{len(report['controllers'])} controllers = {report['runs']} runs, seed "
+             f"{report['seed']} (fingerprint `{report['fingerprint']}`). Each sample's plant "
+             "is drawn once and run under every controller (paired).", "",
+             "## Run status", "", "| controller | " + " | ".join(
+                 sorted({s for v in report["statuses"].values() for s in v})) + " |",
+             "| --- |" + " ---: |" * len({s for v in report["statuses"].values() for s in v})]
+    names = sorted({s for v in report["statuses"].values() for s in v})
+    for c in report["controllers"]:
+        lines.append(f"| {c} | " + " | ".join(str(report["statuses"].get(c, {}).get(s, 0))
+                                               for s in names) + " |")
+    lines += ["", "## Errors per controller (p50 / p90 / p99 / max; a run that did not "
+              "complete counts as infinite)", ""]
+    lines.append("| controller | metric | p50 | p90 | p99 | max |")
+    lines.append("| --- | --- | ---: | ---: | ---: | ---: |")
+    for c in report["controllers"]:
+        for m, (label, unit) in METRICS.items():
+            q = report["distributions"][c][m]
+            lines.append(f"| {c} | {label} ({unit}) | " + " | ".join(
+                f"{q[k]:.4g}" for k in ("p50", "p90", "p99", "max")) + " |")
+    lines += ["", "![distributions](distributions_box.png)", "",
+              "![ECDF](distributions_ecdf.png)", ""]
+    if report["verdict"]:
+        lines += ["## The paper's claim, paired per sample", "",
+                  "Fraction of samples in which the ranking holds, with a Wilson 95 % "
+                  "interval:", "", "| metric | " + " | ".join(
+                      [next(iter(report["verdict"].values()))["order"]]
+                      + list(next(iter(report["verdict"].values()))["pairs"])) + " |",
+                  "| --- |" + " ---: |" * (1 + len(next(iter(
+                      report["verdict"].values()))["pairs"]))]
+        for m, v in report["verdict"].items():
+            lines.append(f"| {METRICS[m][0]} | {_pct(v)} | " + " | ".join(
+                _pct(p) for p in v["pairs"].values()) + " |")
+        lines.append("")
+    lines += ["## Sensitivity (Spearman's rank correlation, the strongest five)", ""]
+    for m, targets in report["sensitivity"].items():
+        lines += [f"**{METRICS[m][0]}**", "", "| target | parameters (rho) |", "| --- | --- |"]
+        for target, ranked in targets.items():
+            lines.append(f"| {target} | " + ", ".join(
+                f"`{n}` {r:+.2f}" for n, r in ranked[:5]) + " |")
+        lines += ["", f"![sensitivity](sensitivity_{m}.png)", ""]
+    lines += ["## Worst samples (by max translation error)", ""]
+    for c, worst in report["worst"].items():
+        lines.append(f"**{c}**: " + ", ".join(
+            f"sample {w['sample']} ({w['max_translation_mm']:.3g} mm, "
+            f"{w['max_rotation_deg']:.3g} deg)" for w in worst))
+        lines.append("")
+    if any(report["worst"].values()):
+        c, worst = next((c, w) for c, w in report["worst"].items() if w)
+        lines += ["Rerun one as a single simulation (the first command writes its scenario "
+                  "file):", "", "```bash", *worst[0]["commands"], "```", ""]
+    return "\n".join(lines)
