@@ -49,8 +49,8 @@ class ActuatorConfig:
         require(len(self.gain_errors) == 6, f"{prefix}.gain_errors", self.gain_errors,
                 "a list of 6 values")
         for i, value in enumerate(self.gain_errors):
-            require(math.isfinite(value) and -0.9 <= value <= 1.0,
-                    f"{prefix}.gain_errors[{i}]", value, "[-0.9, 1.0] (relative)")
+            require(math.isfinite(value) and -1.0 <= value <= 1.0,
+                    f"{prefix}.gain_errors[{i}]", value, "[-1, 1] (relative; -1: a dead drive)")
         require(math.isfinite(self.time_constant) and 0.0 <= self.time_constant <= 0.1,
                 f"{prefix}.time_constant", self.time_constant, "[0, 0.1] s")
         require(isinstance(self.latency_samples, int) and not isinstance(

@@ -15,7 +15,8 @@ TIMEOUT = 120  # s per cell
 
 def test_the_expected_notebooks_exist():
     names = {path.name for path in NOTEBOOKS}
-    assert {"estimator_validation.ipynb", "controller_comparison.ipynb"} <= names
+    assert {"estimator_validation.ipynb", "controller_comparison.ipynb",
+            "robustness_study.ipynb"} <= names
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)

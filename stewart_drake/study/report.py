@@ -219,6 +219,33 @@ def plot_distributions(rows: dict, controllers, out_dir: Path) -> list[str]:
     return names
 
 
+def plot_paired(rows: dict, controllers, out_dir: Path) -> list[str]:
+    """Per sample, each claimed pair's errors against each other (translation and
+    rotation): a point below the diagonal is a sample where the first is better."""
+    samples = sample_ids(rows)
+    claim = [c for c in CLAIM if c in controllers]
+    pairs = list(zip(claim, claim[1:]))
+    if not pairs:
+        return []
+    fig, axes = plt.subplots(len(pairs), 2, figsize=(9, 4.0 * len(pairs)), squeeze=False)
+    for row_axes, (a, b) in zip(axes, pairs):
+        for ax, metric in zip(row_axes, ("max_translation_mm", "max_rotation_deg")):
+            x, y = by_sample(rows, b, metric, samples), by_sample(rows, a, metric, samples)
+            ok = np.isfinite(x) & np.isfinite(y)
+            ax.scatter(x[ok], y[ok], s=10, alpha=0.6)
+            if ok.any():
+                lo, hi = min(x[ok].min(), y[ok].min()), max(x[ok].max(), y[ok].max())
+                ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel(f"{b}: {METRICS[metric][0]} ({METRICS[metric][1]})")
+            ax.set_ylabel(f"{a} ({METRICS[metric][1]})")
+            below = int(np.sum(y[ok] < x[ok]))
+            ax.set_title(f"{a} better in {below}/{len(samples)} samples", fontsize=10)
+            ax.grid(alpha=0.3)
+    return [_save(fig, out_dir / "paired.png")]
+
+
 def plot_sensitivity(rows: dict, sens: dict, metric: str, out_dir: Path,
                      targets=None) -> list[str]:
     """For each target, the three strongest parameters against it (one PNG per metric)."""
@@ -318,6 +345,7 @@ def write_report(out_dir, study=None, table=None) -> dict:
     manifest, rows = load_table(out_dir)
     controllers = report["controllers"]
     figures = plot_distributions(rows, controllers, out_dir)
+    figures += plot_paired(rows, controllers, out_dir)
     for metric in ("max_translation_mm", "max_rotation_deg"):
         figures += plot_sensitivity(rows, sensitivity(rows, controllers, metric), metric,
                                     out_dir)
@@ -368,7 +396,7 @@ def markdown(report: dict) -> str:
         for m, v in report["verdict"].items():
             lines.append(f"| {METRICS[m][0]} | {_pct(v)} | " + " | ".join(
                 _pct(p) for p in v["pairs"].values()) + " |")
-        lines.append("")
+        lines += ["", "![paired](paired.png)", ""]
     lines += ["## Sensitivity (Spearman's rank correlation, the strongest five)", ""]
     for m, targets in report["sensitivity"].items():
         lines += [f"**{METRICS[m][0]}**", "", "| target | parameters (rho) |", "| --- | --- |"]
