@@ -86,17 +86,26 @@ def test_zero_uncertainty_reproduces_the_nominal_run_exactly(tmp_path, client):
     assert not [k for k in rows(tmp_path / "out")[0] if k.startswith(PARAMETER_PREFIX)]
 
 
-def test_seed_fixes_samples_and_results_and_another_seed_differs(tmp_path, client):
-    a = run_study(study_file(tmp_path, "a"), tmp_path / "a", client=client, report=False)
+@pytest.fixture(scope="module")
+def friction_study(tmp_path_factory, client):
+    """2 samples x (RNTC, PIDFFC) of the friction + calibration + gain study, with its
+    report: shared by the seed, report and distributed tests."""
+    folder = tmp_path_factory.mktemp("friction")
+    path = study_file(folder, "a")
+    return path, run_study(path, folder / "a_out", client=client)
+
+
+def test_seed_fixes_samples_and_results_and_another_seed_differs(tmp_path, client,
+                                                                 friction_study):
+    _, a = friction_study
     b = run_study(study_file(tmp_path, "b"), tmp_path / "b", client=client, report=False)
-    c = run_study(study_file(tmp_path, "c", seed=2), tmp_path / "c", client=client,
-                  report=False)
-    ra, rb, rc = (without_timing(rows(r.out_dir)) for r in (a, b, c))
+    ra, rb = (without_timing(rows(r.out_dir)) for r in (a, b))
     assert ra == rb
-    for x, y in zip(ra, rc):
-        assert x[f"{PARAMETER_PREFIX}plant.friction.coulomb[0]"] != y[
-            f"{PARAMETER_PREFIX}plant.friction.coulomb[0]"]
-        assert x["max_translation_mm"] != y["max_translation_mm"]
+    other = draw_samples(load_study(study_file(tmp_path, "c", seed=2)))
+    for x, y in zip(draw_samples(load_study(study_file(tmp_path, "d"))), other):
+        assert x.parameters["plant.friction.coulomb[0]"] != y.parameters[
+            "plant.friction.coulomb[0]"]
+    assert ra[0]["max_translation_mm"] != ra[2]["max_translation_mm"]  # samples 0, 1 differ
     # common random numbers: one plant per sample, the same under both controllers
     for k in (0, 1):
         pair = [r for r in ra if r["sample"] == k]
@@ -156,23 +165,25 @@ def test_a_diverging_sample_is_stored_with_its_status_and_the_study_completes(
     assert (tmp_path / "out" / "distributions_ecdf.png").stat().st_size > 1000
 
 
-def test_the_report_and_a_sample_rerun_as_one_simulate(tmp_path, client):
-    path = study_file(tmp_path)
-    run_study(path, tmp_path / "out", client=client)
-    report = json.loads((tmp_path / "out" / "report.json").read_text())
+def test_the_report_and_a_sample_rerun_as_one_simulate(friction_study):
+    path, result = friction_study
+    out = result.out_dir
+    report = json.loads((out / "report.json").read_text())
     verdict = report["verdict"]["max_translation_mm"]
     assert verdict["samples"] == 2 and 0 <= verdict["ci95"][0] <= verdict["ci95"][1] <= 1
-    assert "RNTC < PIDFFC" in (tmp_path / "out" / "report.md").read_text()
+    assert "RNTC < PIDFFC" in (out / "report.md").read_text()
+    for name in report["figures"]:
+        assert (out / name).stat().st_size > 1000, name
     done = subprocess.run([sys.executable, "-m", "stewart_drake.cli", "study", str(path),
-                           "--out", str(tmp_path / "out"), "--write-sample", "1"],
+                           "--out", str(out), "--write-sample", "1"],
                           env=ENV, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    sample = tmp_path / "out" / "samples" / "sample_00001.yaml"
+    sample = out / "samples" / "sample_00001.yaml"
     assert f"simulate {sample} --controller RNTC" in done.stdout
     scenario = load_scenario(sample)
     assert scenario.uncertainty.is_empty
     summary = flatten(run_scenario(scenario).summary)
-    row = next(r for r in rows(tmp_path / "out") if (r["sample"], r["controller"]) == (
+    row = next(r for r in rows(out) if (r["sample"], r["controller"]) == (
         1, "RNTC"))
     for key, value in summary.items():
         if key not in TIMING:
@@ -185,9 +196,8 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_a_real_scheduler_and_two_workers_give_the_local_rows(tmp_path, client):
-    path = study_file(tmp_path)
-    local = run_study(path, tmp_path / "local", client=client, report=False)
+def test_a_real_scheduler_and_two_workers_give_the_local_rows(tmp_path, friction_study):
+    path, local = friction_study
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     dask = [sys.executable, "-m", "dask", "scheduler"]

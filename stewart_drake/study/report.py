@@ -41,15 +41,25 @@ _GROUP = re.compile(r"\[\d+\]")
 
 
 # -- data -------------------------------------------------------------------------------
-def load_table(out_dir):
+def load_table(out_dir, complete_only: bool = True):
     """``(manifest, rows)``: the study's ``study.json`` and its runs as ``{column: numpy
-    array}`` (each (sample, controller) pair once)."""
+    array}`` (each (sample, controller) pair once; with ``complete_only``, only the
+    samples run under every controller, so that a study still running or interrupted
+    compares pairs only)."""
     out_dir = Path(out_dir)
     manifest = json.loads((out_dir / MANIFEST).read_text())
     parts = sorted((out_dir / RUNS).glob("part-*.parquet"))
     import pyarrow as pa
     table = pa.concat_tables([pq.read_table(p) for p in parts], promote_options="permissive")
-    return manifest, _columns(table)
+    rows = _columns(table)
+    if complete_only:
+        counts = {}
+        for sample in rows["sample"]:
+            counts[int(sample)] = counts.get(int(sample), 0) + 1
+        need = len(manifest["controllers"])
+        keep = np.array([counts[int(s)] == need for s in rows["sample"]], dtype=bool)
+        rows = {k: v[keep] for k, v in rows.items()}
+    return manifest, rows
 
 
 def _columns(table) -> dict:
@@ -154,9 +164,19 @@ def spearman(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.corrcoef(rx, ry)[0, 1])
 
 
+def spearman_p(rho: float, n: int) -> float:
+    """Two-sided p-value of a rank correlation ``rho`` over ``n`` samples (t approximation)."""
+    from scipy.stats import t as student
+    if not math.isfinite(rho) or n < 4 or abs(rho) >= 1:
+        return 0.0 if abs(rho) >= 1 else math.nan
+    stat = rho * math.sqrt((n - 2) / (1 - rho * rho))
+    return float(2 * student.sf(abs(stat), n - 2))
+
+
 def sensitivity(rows: dict, controllers, metric: str) -> dict:
-    """``{target: [(parameter, rho), ...] strongest first}``: each controller's ``metric``
-    and each adjacent pair's margin ``log(metric_b / metric_a)`` (positive: a is better)."""
+    """``{target: [(parameter, rho, p), ...] strongest first}``: each controller's
+    ``metric`` and each adjacent pair's margin ``log(metric_b / metric_a)`` (positive: a
+    is better); ``p`` is Bonferroni-adjusted over the parameters (p < 0.05: not chance)."""
     samples = sample_ids(rows)
     params = parameter_columns(rows)
     targets = {c: by_sample(rows, c, metric, samples) for c in controllers}
@@ -165,9 +185,11 @@ def sensitivity(rows: dict, controllers, metric: str) -> dict:
         with np.errstate(divide="ignore", invalid="ignore"):
             targets[f"margin {b}/{a}"] = np.log(targets[b] / targets[a])
     out = {}
+    n = len(samples)
     for target, y in targets.items():
         ranked = [(name, spearman(x, y)) for name, x in params.items()]
-        ranked = [r for r in ranked if math.isfinite(r[1])]
+        ranked = [(name, rho, min(1.0, spearman_p(rho, n) * len(params)))
+                  for name, rho in ranked if math.isfinite(rho)]
         out[target] = sorted(ranked, key=lambda r: -abs(r[1]))
     return out
 
@@ -263,7 +285,7 @@ def plot_sensitivity(rows: dict, sens: dict, metric: str, out_dir: Path,
         else:
             y = by_sample(rows, target, metric, samples)
             ylabel = f"{target} {METRICS[metric][1]}"
-        for ax, (name, rho) in zip(row_axes, sens[target][:3] + [("", math.nan)] * 3):
+        for ax, (name, rho, p) in zip(row_axes, sens[target][:3] + [("", math.nan, 1)] * 3):
             if not name:
                 ax.axis("off")
                 continue
@@ -272,7 +294,7 @@ def plot_sensitivity(rows: dict, sens: dict, metric: str, out_dir: Path,
             ax.scatter(x[ok], y[ok], s=8, alpha=0.6)
             ax.set_xlabel(name, fontsize=8)
             ax.set_ylabel(ylabel, fontsize=8)
-            ax.set_title(f"rho = {rho:+.2f}", fontsize=9)
+            ax.set_title(f"rho = {rho:+.2f} (p_adj = {p:.2g})", fontsize=9)
             ax.grid(alpha=0.3)
     fig.suptitle(f"Sensitivity of {METRICS[metric][0]}: the three strongest parameters")
     return [_save(fig, out_dir / f"sensitivity_{metric}.png")]
@@ -286,12 +308,10 @@ def rerun_commands(manifest: dict, out_dir: Path, sample: int, controller: str) 
             f"stewart-drake simulate {path} --controller {controller}"]
 
 
-def summarize_study(out_dir, study=None, table=None) -> dict:
+def summarize_study(out_dir, study=None) -> dict:
     """Everything the report shows, as a JSON-ready dict."""
     out_dir = Path(out_dir)
     manifest, rows = load_table(out_dir)
-    if table is not None:
-        rows = _columns(table)
     controllers = list(manifest["controllers"])
     samples = sample_ids(rows)
     statuses = {}
@@ -321,12 +341,18 @@ def summarize_study(out_dir, study=None, table=None) -> dict:
             "base": manifest.get("base"), "seed": manifest.get("seed"),
             "controllers": controllers, "samples": int(len(samples)),
             "runs": int(len(rows["sample"])), "statuses": statuses,
+            "runs_in_store": _count_rows(out_dir),
             "distributions": distributions, "verdict": verdicts,
-            "sensitivity": {m: {t: [[n, r] for n, r in ranked[:10]]
+            "sensitivity": {m: {t: [[n, r, p] for n, r, p in ranked[:10]]
                                 for t, ranked in s.items()} for m, s in sens.items()},
             "worst": worst,
             "wall_time_s": _stats(rows.get("wall_time_s")),
             "task_wall_time_s": _stats(rows.get("task_wall_time_s"))}
+
+
+def _count_rows(out_dir: Path) -> int:
+    return sum(pq.ParquetFile(p).metadata.num_rows
+               for p in sorted((out_dir / RUNS).glob("part-*.parquet")))
 
 
 def _stats(values) -> dict:
@@ -337,11 +363,11 @@ def _stats(values) -> dict:
     return {"mean": float(v.mean()), "total": float(v.sum())} if len(v) else {}
 
 
-def write_report(out_dir, study=None, table=None) -> dict:
+def write_report(out_dir, study=None) -> dict:
     """Write ``report.json``, ``report.md`` and the PNGs into the study's folder; returns
     the report's dict."""
     out_dir = Path(out_dir)
-    report = summarize_study(out_dir, study, table)
+    report = summarize_study(out_dir, study)
     manifest, rows = load_table(out_dir)
     controllers = report["controllers"]
     figures = plot_distributions(rows, controllers, out_dir)
@@ -366,7 +392,10 @@ def markdown(report: dict) -> str:
              f"Base scenario `{report['base']}`, {report['samples']} samples x "
              f"{len(report['controllers'])} controllers = {report['runs']} runs, seed "
              f"{report['seed']} (fingerprint `{report['fingerprint']}`). Each sample's plant "
-             "is drawn once and run under every controller (paired).", "",
+             "is drawn once and run under every controller (paired)."
+             + (f" The store holds {report['runs_in_store']} runs; only the samples run "
+                "under every controller are reported." if report["runs_in_store"]
+                != report["runs"] else ""), "",
              "## Run status", "", "| controller | " + " | ".join(
                  sorted({s for v in report["statuses"].values() for s in v})) + " |",
              "| --- |" + " ---: |" * len({s for v in report["statuses"].values() for s in v})]
@@ -397,12 +426,17 @@ def markdown(report: dict) -> str:
             lines.append(f"| {METRICS[m][0]} | {_pct(v)} | " + " | ".join(
                 _pct(p) for p in v["pairs"].values()) + " |")
         lines += ["", "![paired](paired.png)", ""]
-    lines += ["## Sensitivity (Spearman's rank correlation, the strongest five)", ""]
+    lines += ["## Sensitivity (Spearman's rank correlation, the strongest five)", "",
+              "`margin B/A` is log(B's error / A's) per sample: a positive rho means the "
+              "parameter widens A's lead. `[mean]`, `[rms]`: over an uncertain list's "
+              "elements. Bold: Bonferroni-adjusted p < 0.05 (not chance among the "
+              "parameters tried).", ""]
     for m, targets in report["sensitivity"].items():
         lines += [f"**{METRICS[m][0]}**", "", "| target | parameters (rho) |", "| --- | --- |"]
         for target, ranked in targets.items():
             lines.append(f"| {target} | " + ", ".join(
-                f"`{n}` {r:+.2f}" for n, r in ranked[:5]) + " |")
+                (f"**`{n}` {r:+.2f}**" if p < 0.05 else f"`{n}` {r:+.2f}")
+                for n, r, p in ranked[:5]) + " |")
         lines += ["", f"![sensitivity](sensitivity_{m}.png)", ""]
     lines += ["## Worst samples (by max translation error)", ""]
     for c, worst in report["worst"].items():

@@ -83,7 +83,7 @@ def run_study(study, out_dir=None, samples: int | None = None, scheduler: str | 
                          time.perf_counter() - start, statuses)
     if report:
         from .report import write_report
-        result.report = write_report(out_dir, study=study, table=table)
+        result.report = write_report(out_dir, study=study)
     return result
 
 
