@@ -9,7 +9,9 @@ runs into a fresh store on an already started cluster whose workers have each do
 are interleaved over ``--rounds`` rounds, as the machine is shared; the best round of each
 is kept. ``overhead_per_run_s`` = (study wall time x workers / runs) - the mean of a run's
 own wall time in its worker (loading the scenario, building and simulating): what the study
-adds per run (dispatch, transfer, the store's Parquet writes).
+adds per run (drawing and checking the samples, dispatch, transfer, the store's Parquet
+writes). ``overhead_cpu_per_run_s`` is the same overhead as CPU time of the study's own
+process (client + LocalCluster scheduler + store), which a loaded machine does not inflate.
 """
 
 import argparse
@@ -42,9 +44,9 @@ scenario:
 
 def measure(client, study, workers: int, folder: Path) -> dict:
     out = folder / f"w{workers}-{time.monotonic_ns()}"
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = run_study(study, out, client=client, report=False)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     rows = ResultStore(out, study).read().to_pylist()
     assert len(rows) == result.runs_total
     task = [r["task_wall_time_s"] for r in rows]
@@ -53,7 +55,10 @@ def measure(client, study, workers: int, folder: Path) -> dict:
     return {"workers": workers, "runs": runs, "wall_s": wall,
             "runs_per_minute": 60.0 * runs / wall,
             "mean_run_s": sum(task) / runs, "mean_simulation_s": sum(sim) / runs,
-            "overhead_per_run_s": wall * workers / runs - sum(task) / runs}
+            "overhead_per_run_s": wall * workers / runs - sum(task) / runs,
+            # CPU time of this process (client, LocalCluster scheduler, sampling and
+            # checking the samples, the store) per run: the overhead load does not inflate
+            "overhead_cpu_per_run_s": cpu / runs}
 
 
 def main(argv=None) -> int:
@@ -88,6 +93,8 @@ def main(argv=None) -> int:
         "parallel_efficiency": best[2]["runs_per_minute"] / (2 * best[1]["runs_per_minute"]),
         "overhead_per_run_s": best[1]["overhead_per_run_s"],
         "overhead_per_run_s_2_workers": best[2]["overhead_per_run_s"],
+        "overhead_cpu_per_run_s": min(m["overhead_cpu_per_run_s"] for r in rounds.values()
+                                      for m in r),
         "mean_run_s_1_worker": best[1]["mean_run_s"],
         "mean_simulation_s_1_worker": best[1]["mean_simulation_s"],
         "runs_per_round": best[1]["runs"], "simulated_s_per_run": args.duration,

@@ -250,6 +250,15 @@ def test_bad_input_is_one_line_naming_the_key_before_any_run(tmp_path, text, key
     with pytest.raises(ConfigurationError) as error:
         load_study(path)
     assert key in str(error.value) and "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize("text, key", [
+    ("study: {name: s, base: four_axis\n", "YAML syntax error"),
+    ("scenario: {uncertainty: {parameters: [{key: plant.payload_mass, kind: uniform, "
+     "low: 5, high: 1}]}}\n", "uncertainty.parameters[0].low")])
+def test_the_cli_refuses_bad_input_with_exit_2_and_writes_nothing(tmp_path, text, key):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
     done = subprocess.run([sys.executable, "-m", "stewart_drake.cli", "study", str(path),
                            "--out", str(tmp_path / "out")], env=ENV, capture_output=True,
                           text=True, timeout=120)
