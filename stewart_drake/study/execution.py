@@ -36,13 +36,16 @@ def flatten(summary: dict, prefix: str = "") -> dict:
 
 
 def run_row(scenario_text: str, sample: int, controller: str, parameters: dict) -> dict:
-    """One run, in this process: the row the store keeps (never raises for a bad run)."""
+    """One run of the scenario ``scenario_text`` under ``controller``, in this process:
+    the row the store keeps (never raises for a bad run)."""
     start = time.perf_counter()
     row = {"sample": sample, "controller": controller}
     try:
         from ..runner import run_scenario
         from ..scenarios import load_scenario
         scenario = load_scenario(text=scenario_text)
+        scenario.controller.kind = controller
+        scenario.controller.validate()
         result = run_scenario(scenario)
         summary = result.summary
         tracking = summary.get("tracking", {})

@@ -54,8 +54,11 @@ def run_study(study, out_dir=None, samples: int | None = None, scheduler: str | 
     store = ResultStore(out_dir, study)
     done = store.done_pairs()
     controllers = study.config.controllers
-    tasks = [(s.scenario_text(c), s.index, c, s.parameters)
-             for s in drawn for c in controllers if (s.index, c) not in done]
+    tasks = []
+    for s in drawn:  # one YAML text per sample, shared by its controllers' runs
+        missing = [c for c in controllers if (s.index, c) not in done]
+        text = s.scenario_text() if missing else ""
+        tasks += [(text, s.index, c, s.parameters) for c in missing]
     total = len(drawn) * len(controllers)
     before = total - len(tasks)
     start = time.perf_counter()

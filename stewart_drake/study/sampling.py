@@ -30,8 +30,9 @@ class Sample:
         scenario.name = f"{self.scenario.name}_sample{self.index:05d}"
         return scenario
 
-    def scenario_text(self, controller: str) -> str:
-        return dump_scenario(self.scenario_for(controller))
+    def scenario_text(self, controller: str | None = None) -> str:
+        """The sample's scenario as YAML (under ``controller``, default: the base's)."""
+        return dump_scenario(self.scenario_for(controller or self.scenario.controller.kind))
 
 
 def draw_sample(study: Study, index: int) -> Sample:
