@@ -115,6 +115,38 @@ def parameter_columns(rows: dict) -> dict:
     return out
 
 
+def static_pose_errors(manifest: dict, samples) -> dict:
+    """Per sample, what the calibration and encoder errors do to the estimate at rest:
+    the pose error of forward kinematics (nominal geometry) of the encoders' readings
+    of the plant at the command's initial pose, in mm (translation norm) and deg
+    (rotation norm). No controller can see it; it sets a floor under every error."""
+    from ..commands import trajectory
+    from ..kinematics import forward_kinematics, inverse_kinematics
+    from .sampling import draw_sample
+    from .spec import load_study
+    source = manifest.get("source") or ""
+    try:
+        study = load_study(source) if source and Path(source).is_file() else load_study(
+            text=manifest.get("study_file", ""))
+    except Exception:  # noqa: BLE001 - the study file moved: no derived feature
+        return {}
+    g = study.scenario.geometry
+    q0 = trajectory(study.scenario.command, g).evaluate(0.0)[0]
+    translation, rotation = [], []
+    for k in samples:
+        sc = draw_sample(study, int(k)).scenario
+        c = sc.length_sensor
+        true = inverse_kinematics(sc.plant_geometry, q0)
+        ref = g.home_length
+        read = ref + (1 + np.asarray(c.scale_errors)) * (true - ref) + np.asarray(
+            c.zero_offsets) + np.asarray(c.biases)
+        error = forward_kinematics(g, read, q0, tol=1e-12).pose - q0
+        translation.append(float(np.linalg.norm(error[:3]) * 1e3))
+        rotation.append(float(np.degrees(np.linalg.norm(error[3:]))))
+    return {"derived.static_pose_error_mm": np.array(translation),
+            "derived.static_pose_error_deg": np.array(rotation)}
+
+
 def sample_ids(rows: dict) -> np.ndarray:
     return np.unique(rows["sample"])
 
@@ -173,12 +205,12 @@ def spearman_p(rho: float, n: int) -> float:
     return float(2 * student.sf(abs(stat), n - 2))
 
 
-def sensitivity(rows: dict, controllers, metric: str) -> dict:
+def sensitivity(rows: dict, controllers, metric: str, derived: dict | None = None) -> dict:
     """``{target: [(parameter, rho, p), ...] strongest first}``: each controller's
     ``metric`` and each adjacent pair's margin ``log(metric_b / metric_a)`` (positive: a
     is better); ``p`` is Bonferroni-adjusted over the parameters (p < 0.05: not chance)."""
     samples = sample_ids(rows)
-    params = parameter_columns(rows)
+    params = {**parameter_columns(rows), **(derived or {})}
     targets = {c: by_sample(rows, c, metric, samples) for c in controllers}
     claim = [c for c in CLAIM if c in controllers]
     for a, b in zip(claim, claim[1:]):
@@ -269,10 +301,10 @@ def plot_paired(rows: dict, controllers, out_dir: Path) -> list[str]:
 
 
 def plot_sensitivity(rows: dict, sens: dict, metric: str, out_dir: Path,
-                     targets=None) -> list[str]:
+                     targets=None, derived: dict | None = None) -> list[str]:
     """For each target, the three strongest parameters against it (one PNG per metric)."""
     samples = sample_ids(rows)
-    params = parameter_columns(rows)
+    params = {**parameter_columns(rows), **(derived or {})}
     targets = list(sens) if targets is None else targets
     fig, axes = plt.subplots(len(targets), 3, figsize=(12, 3.0 * len(targets)), squeeze=False)
     for row_axes, target in zip(axes, targets):
@@ -326,8 +358,9 @@ def summarize_study(out_dir, study=None) -> dict:
         for m in ("max_translation_mm", "max_rotation_deg", "rms_translation_mm",
                   "rms_rotation_deg"):
             verdicts[m] = verdict(rows, m, claim)
-    sens = {m: sensitivity(rows, controllers, m) for m in ("max_translation_mm",
-                                                             "max_rotation_deg")}
+    derived = static_pose_errors(manifest, samples)
+    sens = {m: sensitivity(rows, controllers, m, derived) for m in ("max_translation_mm",
+                                                                      "max_rotation_deg")}
     worst = {}
     for c in controllers:
         values = by_sample(rows, c, "max_translation_mm", samples)
@@ -372,9 +405,10 @@ def write_report(out_dir, study=None) -> dict:
     controllers = report["controllers"]
     figures = plot_distributions(rows, controllers, out_dir)
     figures += plot_paired(rows, controllers, out_dir)
+    derived = static_pose_errors(manifest, sample_ids(rows))
     for metric in ("max_translation_mm", "max_rotation_deg"):
-        figures += plot_sensitivity(rows, sensitivity(rows, controllers, metric), metric,
-                                    out_dir)
+        figures += plot_sensitivity(rows, sensitivity(rows, controllers, metric, derived),
+                                    metric, out_dir, derived=derived)
     report["figures"] = figures
     (out_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     (out_dir / "report.md").write_text(markdown(report))
