@@ -264,11 +264,10 @@ class ControllerConfig:
                 f"one of {', '.join(CONTROLLER_KINDS)}")
         require(self.nominal_model in NOMINAL_MODELS, "controller.nominal_model",
                 self.nominal_model, f"one of {', '.join(NOMINAL_MODELS)}")
-        if self.kind in ("RNTC", "NCFFC"):
-            self.task_space.validate("controller.task_space")
-            self.robust.validate("controller.robust")
-        else:
-            self.pid.validate("controller.pid")
+        # Every section, the unused ones too (a later --controller may select them).
+        self.task_space.validate("controller.task_space")
+        self.robust.validate("controller.robust")
+        self.pid.validate("controller.pid")
         self.feed_forward.validate("controller.feed_forward")
 
     @property
