@@ -37,7 +37,8 @@ class SampledLegPD(LeafSystem):
     """
 
     def __init__(self, geometry: PlatformGeometry, pose_reference, kp: float = 2.0e5,
-                 kd: float = 2.0e3, feedforward=None, period: float = SAMPLE_PERIOD):
+                 kd: float = 2.0e3, feedforward=None, period: float = SAMPLE_PERIOD,
+                 offset: float = 0.0):
         super().__init__()
         self._g, self._reference = geometry, pose_reference
         self._kinematics = fast_kinematics(geometry)
@@ -52,7 +53,10 @@ class SampledLegPD(LeafSystem):
         self.DeclareVectorInputPort("leg_lengths", 6)
         self.DeclareVectorInputPort("leg_velocities", 6)
         state = self.DeclareDiscreteState(BasicVector(self._f0.copy()))
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        # Sampling at ``offset`` (PlantConfig.sample_offset) reads the state of the next
+        # grid time t_k, whose reference it uses.
+        self._lead = (period - offset) % period
+        self.DeclarePeriodicDiscreteUpdateEvent(period, float(offset), self._update)
         self.DeclareStateOutputPort("force", state)
 
     @property
@@ -70,7 +74,7 @@ class SampledLegPD(LeafSystem):
         return np.clip(self._f0 + self._kp * e + self._kd * edot, -self._limit, self._limit)
 
     def _update(self, context, discrete_state):
-        f = self.force(context.get_time(), self.get_input_port(0).Eval(context),
+        f = self.force(context.get_time() + self._lead, self.get_input_port(0).Eval(context),
                        self.get_input_port(1).Eval(context))
         discrete_state.get_mutable_vector(0).SetFromVector(f)
 
@@ -116,7 +120,8 @@ def simulate_leg_pd(geometry: PlatformGeometry, config, reference, duration: flo
     if feedforward is None:
         feedforward = static_balance_forces(geometry, config, q0)
     pd = builder.AddNamedSystem("leg_pd", SampledLegPD(geometry, reference, kp=kp, kd=kd,
-                                                       feedforward=feedforward))
+                                                       feedforward=feedforward,
+                                                       offset=config.sample_offset))
     truth = platform.truth
     builder.Connect(truth.GetOutputPort("leg_lengths"), pd.GetInputPort("leg_lengths"))
     builder.Connect(truth.GetOutputPort("leg_velocities"), pd.GetInputPort("leg_velocities"))

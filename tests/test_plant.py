@@ -16,6 +16,7 @@ from stewart_drake.errors import ConfigurationError
 from stewart_drake.friction import FrictionConfig
 from stewart_drake.geometry import CylinderParameters, PlatformGeometry
 from stewart_drake.kinematics import euler_rate_matrix, inverse_kinematics, jacobian, leg_vectors
+from stewart_drake.leg_stiffness import LegStiffnessEstimate
 from stewart_drake.nominal_model import GRAVITY, NominalPlateModel
 from stewart_drake.plant import PlantConfig, add_stewart_platform, build_platform_diagram
 
@@ -178,6 +179,8 @@ def drive_beyond_stroke(geometry, heave, config, kd=4000.0):
 def test_end_stops_hold_the_rods_inside_the_stroke(geometry, heave):
     """Friction off, so kd = 2000 N s/m (see run_leg_pd)."""
     run = drive_beyond_stroke(geometry, heave, PlantConfig(friction=NO_FRICTION), kd=2000.0)
+    # The legs (5e7 N/m) deflect by the force they pass to the plate: a few hundred N.
+    assert run.closure_gap.max() < 0.05e-3
     stops = EndStopConfig()
     # Static bound: the saturated cylinder force plus the plate's weight on one stop.
     bound = (geometry.cylinder.effort_limit + geometry.plate_mass * GRAVITY) \
@@ -206,8 +209,13 @@ def test_end_stops_hold_a_step_into_the_stroke_ends_with_friction_on(geometry, h
     lo, hi = geometry.stroke
     assert np.all(np.isfinite(run.leg_lengths))
     assert run.leg_lengths.min() > lo - 1.5 * bound and run.leg_lengths.max() < hi + 1.5 * bound
+    # The step of a saturated force rings the rod's axial mode (damping ratio zeta, see
+    # docs/leg_stiffness.md): a second-order system overshoots a step load by
+    # 1 + exp(-pi zeta / sqrt(1 - zeta^2)) (1.91 at zeta = 0.03; measured 1.2-1.5).
+    zeta = LegStiffnessEstimate().damping_ratio
+    overshoot = 1.0 + np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta**2))
     axial_gap = geometry.cylinder.effort_limit / PlantConfig().bushing_stiffness
-    assert run.closure_gap.max() < 1.5 * axial_gap
+    assert run.closure_gap.max() < overshoot * axial_gap
 
 
 # -- bad input ---------------------------------------------------------------------------
@@ -230,6 +238,9 @@ def test_missing_model_file_is_named():
     (lambda: PlantConfig(bushing_stiffness=10.0), "plant.bushing_stiffness"),
     (lambda: PlantConfig(bushing_damping=-1.0), "plant.bushing_damping"),
     (lambda: PlantConfig(discrete_time_step=0.5), "plant.discrete_time_step"),
+    (lambda: PlantConfig(closure="ball_constraint", discrete_time_step=0.002),
+     "plant.discrete_time_step"),
+    (lambda: PlantConfig(bushing_lateral_damping=-1.0), "plant.bushing_lateral_damping"),
     (lambda: FrictionConfig(coulomb=[32.0] * 5), "friction.coulomb"),
     (lambda: FrictionConfig(coulomb=[32.0, -1.0, 40, 50, 60, 70]), "friction.coulomb[1]"),
     (lambda: FrictionConfig(viscous=[600.0] * 5 + [np.nan]), "friction.viscous[5]"),
