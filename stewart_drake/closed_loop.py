@@ -18,6 +18,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
+from .actuators import ActuatorConfig, Actuators
 from .commands import TaskSpaceCommand, trajectory
 from .controllers import make_controller
 from .errors import require
@@ -53,7 +54,7 @@ LOGGED = {
     "w2_norm": ("controller", "w2_norm"),
     "supervisor_status": ("supervisor", "status"),  # [state, fault code, leg, time]
     "force_residual": ("supervisor", "force_residual"),  # N, sent - delivered (estimated)
-    "applied_force": ("force_faults", "faulty_force"),  # what reaches the plant
+    "applied_force": ("actuators", "applied_force"),  # what reaches the plant
 }
 
 
@@ -73,10 +74,12 @@ class ClosedLoop:
     supervisor: Supervisor = None
     encoder_faults: EncoderFaults = None
     force_faults: ForceFaults = None
+    actuators: Actuators = None
     loggers: dict = field(default_factory=dict)
     log_sizes: dict = field(default_factory=dict)  # logged signal -> its size
     visualizer: object = None  # MeshcatVisualizer, when built with a Meshcat
     meshcat: object = None
+    continuous_parts: tuple = ("truth",)  # logged parts whose outputs are not held samples
     sample_offset: float = 0.0  # s, PlantConfig.sample_offset
 
     @property
@@ -93,7 +96,9 @@ class ClosedLoop:
         q0, qdot0, _ = self.trajectory.evaluate(0.0)
         plant_context = self.platform.plant.GetMyMutableContextFromRoot(root_context)
         if self.platform.config.closure == "bushing" and not np.any(qdot0):
-            self.platform.static_balance(plant_context, q0)
+            force = self.platform.static_balance(plant_context, q0)
+            self.actuators.set_initial_force(
+                self.actuators.GetMyMutableContextFromRoot(root_context), force)
         else:
             self.platform.set_task_state(plant_context, q0, qdot0)
         self.estimator.set_initial_pose(
@@ -123,7 +128,8 @@ class ClosedLoop:
             size = self.log_sizes[name]
             signal = data[:, start:start + size]
             start += size
-            out[name] = (signal[1:rows + 1] if shift and part != "truth" and len(data) > 1
+            held = part not in self.continuous_parts
+            out[name] = (signal[1:rows + 1] if shift and held and len(data) > 1
                          else signal[:rows]).copy()
         return out
 
@@ -138,16 +144,17 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     of ``q_hat``, ``qdot_hat``, ``lengths_hat``, ``length_rates_hat``, and the outputs of
     :data:`.controllers.OUTPUTS` (``force``, ``saturated``, ...)."""
     scenario.validate()
-    g = scenario.geometry
+    g = scenario.geometry  # the nominal geometry: what the controllers know
     builder = DiagramBuilder()
-    platform = add_stewart_platform(builder, g, scenario.plant)
+    platform = add_stewart_platform(builder, scenario.plant_geometry, scenario.plant)
     traj = trajectory(scenario.command, g)
     q0 = traj.evaluate(0.0)[0]
     offset = scenario.plant.sample_offset
     command = builder.AddNamedSystem("command", TaskSpaceCommand(
         traj, offset=offset, lead=(SAMPLE_PERIOD - offset) % SAMPLE_PERIOD))
     sensor = builder.AddNamedSystem("length_sensor", LengthSensor(
-        scenario.length_sensor, inverse_kinematics(g, q0), offset=offset))
+        scenario.length_sensor, inverse_kinematics(platform.geometry, q0),
+        reference_length=g.home_length, offset=offset))
     gyro = builder.AddNamedSystem("rate_gyro", RateGyro(scenario.rate_gyro, offset=offset))
     estimator = builder.AddNamedSystem("estimator", PoseEstimator(
         g, scenario.estimator, initial_pose=q0, offset=offset))
@@ -169,11 +176,15 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
         if controller.HasInputPort(port):
             builder.Connect(estimator.GetOutputPort(port), controller.GetInputPort(port))
     builder.Connect(command.GetOutputPort("reference"), controller.GetInputPort("reference"))
-    supervisor, force_faults = add_force_path(builder, scenario, q0, command, readings,
-                                              estimator, controller, platform.force_input)
+    fixed_step = 0.0 if scenario.simulator.use_error_control else (
+        scenario.simulator.max_step_size)
+    actuators = add_actuators(builder, scenario.actuators, platform.force_input, fixed_step)
+    supervisor, force_faults = add_force_path(
+        builder, scenario, q0, command, readings, estimator, controller,
+        actuators.GetInputPort("commanded_force"))
     parts = dict(command=command, truth=truth, sensor=sensor, gyro=gyro, estimator=estimator,
                  controller=controller, supervisor=supervisor, encoder_faults=readings,
-                 force_faults=force_faults)
+                 force_faults=force_faults, actuators=actuators)
     # One logger for everything (a Multiplexer in front): every extra logger would cost
     # the simulator per integrator step, not per sample.
     ports = [parts[part].GetOutputPort(port) for part, port in LOGGED.values()]
@@ -189,10 +200,12 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
         visualizer = add_visualizer(builder, platform.scene_graph, meshcat)
     diagram = builder.Build()
     diagram.set_name(f"stewart_closed_loop_{controller.get_name()}")
+    continuous = ("truth", "actuators") if scenario.actuators.is_continuous else ("truth",)
     return ClosedLoop(scenario, diagram, platform, command, sensor, gyro, estimator,
                       controller, traj, supervisor=supervisor, encoder_faults=readings,
-                      force_faults=force_faults, loggers=loggers, log_sizes=log_sizes,
-                      visualizer=visualizer, meshcat=meshcat, sample_offset=offset)
+                      force_faults=force_faults, actuators=actuators, loggers=loggers,
+                      log_sizes=log_sizes, visualizer=visualizer, meshcat=meshcat,
+                      continuous_parts=continuous, sample_offset=offset)
 
 
 def add_encoder_path(builder, scenario: Scenario, sensor) -> EncoderFaults:
@@ -206,7 +219,8 @@ def add_encoder_path(builder, scenario: Scenario, sensor) -> EncoderFaults:
 
 def add_force_path(builder, scenario: Scenario, q0, command, readings, estimator,
                    controller, plant_force_input) -> tuple[Supervisor, ForceFaults]:
-    """controller ``force`` -> Supervisor -> ForceFaults -> ``plant_force_input``. The
+    """controller ``force`` -> Supervisor -> ForceFaults -> ``plant_force_input`` (the
+    actuators' command). The
     supervisor reads the encoders (``readings``), the estimator, the command and the
     controller's force and saturation flags."""
     supervisor = builder.AddNamedSystem("supervisor", Supervisor(
@@ -224,3 +238,12 @@ def add_force_path(builder, scenario: Scenario, q0, command, readings, estimator
     builder.Connect(supervisor.GetOutputPort("force"), force_faults.GetInputPort("force"))
     builder.Connect(force_faults.GetOutputPort("faulty_force"), plant_force_input)
     return supervisor, force_faults
+
+
+def add_actuators(builder, config: ActuatorConfig, plant_input, integrator_step: float = 0.0):
+    """:class:`.actuators.Actuators` -> the plant's actuation input. Returns the actuators
+    (their ``commanded_force`` input is the force path's end; their ``applied_force`` is
+    what the plant receives)."""
+    actuators = builder.AddSystem(Actuators(config, integrator_step))
+    builder.Connect(actuators.GetOutputPort("applied_force"), plant_input)
+    return actuators

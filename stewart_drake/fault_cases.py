@@ -16,7 +16,7 @@ import numpy as np
 from .faults import FaultConfig
 from .kinematics import rotation_matrix
 from .runner import run_scenario
-from .scenarios import load_scenario, paper_scenarios
+from .scenarios import load_paper_scenario
 from .supervisor import STATES, fault_name
 
 
@@ -65,7 +65,7 @@ def case_scenario(case: Case, controller: str, start: float = 0.5, duration: flo
                   **supervisor):
     """The four-axis scenario with ``case`` injected at ``start``; ``supervisor``: fields
     of the supervisor section to override (e.g. ``reaction="forces_off"``)."""
-    scenario = load_scenario(paper_scenarios()["four_axis"])
+    scenario = load_paper_scenario("four_axis")
     scenario.name = f"fault_{case.kind}"
     scenario.duration = duration
     scenario.logging.metrics_start = min(start, duration / 2)

@@ -14,7 +14,7 @@ import pytest
 from stewart_drake.fault_cases import CASES, Case, run_case
 from stewart_drake.faults import ENCODER_KINDS
 from stewart_drake.runner import run_scenario
-from stewart_drake.scenarios import load_scenario, paper_scenarios
+from stewart_drake.scenarios import load_paper_scenario, paper_scenarios
 
 START, DURATION = 0.5, 2.0
 #: With forces off the plate drops and tips onto its stops: it settles more slowly (a leg
@@ -116,7 +116,7 @@ def false_alarm_params():
 @pytest.mark.parametrize("name, controller", false_alarm_params())
 def test_no_fault_on_the_fault_free_paper_experiments(name, controller):
     """3 s: the 1 s fade-in and a full period of the slowest (0.5 Hz) sinusoid."""
-    scenario = load_scenario(paper_scenarios()[name])
+    scenario = load_paper_scenario(name)
     scenario.duration = 3.0
     if controller:
         scenario.controller.kind = controller
