@@ -91,8 +91,9 @@ def test_report_md_has_the_table(reproduced):
 
 @pytest.mark.slow
 def test_reproduce_exits_1_when_a_run_fails(tmp_path, capsys):
-    """The task-space runs diverge (Kv 100 times the paper's, as in test_cli; at about
-    0.57 s): the job still writes its report, lists them as failed and exits 1."""
+    """The task-space runs go unstable (Kv 100 times the paper's, as in test_cli) and the
+    supervisor (on by default) stops them: the job still writes its report, lists them as
+    failed and exits 1."""
     kv = (100 * np.array(PAPER_KV)).tolist()
     out = tmp_path / "out"
     code = cli.main(["reproduce", "--out", str(out), "--duration", "0.8", "--metrics-start",
@@ -103,7 +104,7 @@ def test_reproduce_exits_1_when_a_run_fails(tmp_path, capsys):
     assert data["all_completed"] is False
     assert {"four_axis/RNTC", "four_axis/NCFFC"} <= set(data["failed_runs"])
     assert "four_axis/PID" not in data["failed_runs"]  # the joint-space PID has no Kv
-    assert "failed: four_axis_RNTC: diverged" in capsys.readouterr().err
+    assert "failed: four_axis_RNTC: faulted" in capsys.readouterr().err
 
 
 def test_reproduce_user_error_writes_nothing(tmp_path, capsys):

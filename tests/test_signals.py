@@ -144,7 +144,7 @@ def fake_earlier_job(out: Path) -> dict:
 def test_reproduce_stopped_stops_its_workers_and_reports_only_its_runs(signum, tmp_path):
     out = tmp_path / "reproduce"
     earlier = fake_earlier_job(out)
-    duration = 2.0
+    duration = 5.0  # long enough that the signal lands while runs are going
     command = Command(["reproduce", "--out", str(out), "--jobs", "2", "--duration",
                        str(duration), "--metrics-start", "0.5", "--no-html"], tmp_path)
     command.wait_for(": completed")  # one run done, the other worker mid-run
