@@ -121,7 +121,12 @@ class ForceController(SampledSystem):
         return extra
 
     # -- SampledSystem ----------------------------------------------------------------
+    _compiled = False  # a subclass with a kernel sets it and implements _step_into
+
     def _step(self, context, x: np.ndarray):
+        """``(x_next, y)``: the compiled step if there is one, else :meth:`reference_step`."""
+        if self._compiled:
+            return self._step_from_buffer(context, x)
         return self.reference_step(context, x)
 
     def reference_step(self, context, x: np.ndarray):
@@ -190,23 +195,18 @@ class TaskSpaceController(ForceController):
         self._compiled = (type(self.model) is NominalPlateModel
                           and type(self)._law is TaskSpaceController._law
                           and type(self)._advance is TaskSpaceController._advance)
-        self._kernel_args = (
-            np.ascontiguousarray(self._Kp), np.ascontiguousarray(self._Kv), self._S.copy(),
-            self._Ki.copy(), self._integrates, self._r0, self._r1,
-            getattr(self, "_v2_scale", 0.0), getattr(self, "_eps2", 1.0),
-            float(self.model.mass), np.ascontiguousarray(self.model.inertia),
+        self._kernel_params = kernels.pack(
+            kernels.TASK_SPACE_PARAMS, self._Kp, self._Kv, self._S, self._Ki,
+            self._integrates, self._r0, self._r1, getattr(self, "_v2_scale", 0.0),
+            getattr(self, "_eps2", 1.0), self.model.mass, self.model.inertia,
             self._ff is not None, self._ff_coulomb, self._ff_viscous, self._ff_inv_v,
             self._a, self._b, self.force_limit, self.period)
 
-    def _step(self, context, x):
+    def _step_into(self, context, x, out):
         if not self._compiled:
-            return self.reference_step(context, x)
-        x_next, y = np.empty(x.size), np.empty(25)
-        kernels.task_space_step(x, np.asarray(self._q_hat.Eval(context), dtype=float),
-                                np.asarray(self._qdot_hat.Eval(context), dtype=float),
-                                np.asarray(self._reference.Eval(context), dtype=float),
-                                *self._kernel_args, x_next, y)
-        return x_next, y
+            return super()._step_into(context, x, out)
+        kernels.task_space_step(x, self._q_hat.Eval(context), self._qdot_hat.Eval(context),
+                                self._reference.Eval(context), self._kernel_params, out)
 
     @property
     def is_robust(self) -> bool:
@@ -278,19 +278,16 @@ class JointSpacePidController(ForceController):
         self._finish_declaration(6)
         self._compiled = (type(self)._law is JointSpacePidController._law
                           and type(self)._advance is JointSpacePidController._advance)
-        self._kernel_args = (self._kp, self._ki, self._kd, self._zero_slope,
-                             self._ff is not None, self._ff_coulomb, self._ff_viscous,
-                             self._ff_inv_v, self._a, self._b, self.force_limit, self.period)
+        self._kernel_params = kernels.pack(
+            kernels.JOINT_PID_PARAMS, self._kp, self._ki, self._kd, self._zero_slope,
+            self._ff is not None, self._ff_coulomb, self._ff_viscous, self._ff_inv_v,
+            self._a, self._b, self.force_limit, self.period)
 
-    def _step(self, context, x):
+    def _step_into(self, context, x, out):
         if not self._compiled:
-            return self.reference_step(context, x)
-        x_next, y = np.empty(12), np.empty(25)
-        kernels.joint_pid_step(x, np.asarray(self._lengths.Eval(context), dtype=float),
-                               np.asarray(self._rates.Eval(context), dtype=float),
-                               np.asarray(self._reference.Eval(context), dtype=float),
-                               *self._kernel_args, x_next, y)
-        return x_next, y
+            return super()._step_into(context, x, out)
+        kernels.joint_pid_step(x, self._lengths.Eval(context), self._rates.Eval(context),
+                               self._reference.Eval(context), self._kernel_params, out)
 
     def _law(self, context, reference, extra):
         l_d, ldot_d = self.desired_leg_motion(reference[0:6], reference[6:12])

@@ -84,14 +84,12 @@ class PoseEstimator(SampledSystem):
         self.length_tracker = AlphaBetaGammaTracker(config.length_tracker.gains(), self.period)
         self.pose_tracker = AlphaBetaGammaTracker(config.pose_tracker.gains(), self.period)
         self._lengths_port = self.DeclareVectorInputPort("measured_lengths", 6)
-        # The compiled step's constant arguments (kernels.estimator_step).
-        self._kernel_args = (
-            self.length_tracker._F.copy(), self.length_tracker._K[:, 0].copy(),
-            self.pose_tracker._F.copy(), self.pose_tracker._K[:, 0].copy(),
-            np.ascontiguousarray(geometry.base_points, dtype=float),
-            np.ascontiguousarray(geometry.top_points, dtype=float),
-            np.array(geometry.home_pose, dtype=float), float(config.fk_tolerance),
-            int(config.fk_max_iterations))
+        # The compiled step's constant parameters, packed once (kernels.estimator_step).
+        self._kernel_params = kernels.pack(
+            kernels.ESTIMATOR_PARAMS, self.length_tracker._F, self.length_tracker._K[:, 0],
+            self.pose_tracker._F, self.pose_tracker._K[:, 0], geometry.base_points,
+            geometry.top_points, geometry.home_pose, config.fk_tolerance,
+            config.fk_max_iterations)
         self._declare_sampled_state(self.rest_state(
             geometry.home_pose if initial_pose is None else initial_pose))
         for name, size in OUTPUTS:
@@ -124,13 +122,15 @@ class PoseEstimator(SampledSystem):
                 break
         return result, iterations
 
-    def _step(self, context, x):
+    def _step_into(self, context, x, out):
         """One sample in a single compiled call (kernels.estimator_step, the same steps as
+        :meth:`reference_step`): ``out = [y, x_next]``."""
+        kernels.estimator_step(x, self._lengths_port.Eval(context), self._kernel_params, out)
+
+    def _step(self, context, x):
+        """``(x_next, y)`` of the compiled step (what the tests hold to
         :meth:`reference_step`)."""
-        x_next, y = np.empty(42), np.empty(33)
-        kernels.estimator_step(x, np.asarray(self._lengths_port.Eval(context), dtype=float),
-                               *self._kernel_args, x_next, y)
-        return x_next, y
+        return self._step_from_buffer(context, x)
 
     def reference_step(self, x, z):
         """The step in numpy, from the tracker and kinematics modules: what the compiled

@@ -121,23 +121,52 @@ def _max_abs(r):
 
 
 @njit
-def forward_kinematics(a, b, home, lengths, guess, tol, max_iterations, q_out):
-    """kinematics.forward_kinematics, compiled: Newton-Raphson with backtracking. Writes
-    the pose into ``q_out``; returns (status, iterations, residual)."""
-    ok = True
-    lmin = math.inf
-    for i in range(6):
-        if not math.isfinite(lengths[i]):
-            ok = False
-        elif lengths[i] < lmin:
-            lmin = lengths[i]
+def _start_pose(lengths, guess, home, q_out):
+    """Put the warm start (``home`` if ``guess`` is not finite) into ``q_out``; return
+    whether the lengths are finite and positive (FK can be attempted)."""
     finite_guess = True
     for i in range(6):
         if not math.isfinite(guess[i]):
             finite_guess = False
+    valid = True
     for i in range(6):
         q_out[i] = guess[i] if finite_guess else home[i]
-    if not ok or lmin <= 0.0:
+        if not (math.isfinite(lengths[i]) and lengths[i] > 0.0):
+            valid = False
+    return valid
+
+
+@njit
+def _newton_step(J, r, step):
+    """The Newton step ``J^-1 r``; False if J is singular (or a large step on an
+    ill-conditioned J, kinematics.SINGULAR_CONDITION)."""
+    if solve6(J, r, step) != 0:
+        return False
+    return not (_max_abs(step) > LARGE_STEP and np.linalg.cond(J) > SINGULAR_CONDITION)
+
+
+@njit
+def _backtrack(q, step, err, lengths, a, b, q_new, r_new, J):
+    """Halve the Newton step (at most 8 times) until the residual drops below ``err``:
+    ``q_new``, ``r_new`` hold the accepted pose and residual; returns its max |r|, or -1.0
+    when no step was accepted."""
+    scale = 1.0
+    for _ in range(8):
+        for i in range(6):
+            q_new[i] = q[i] - scale * step[i]
+        ik_residual_jacobian(q_new, lengths, a, b, r_new, J, False)
+        err_new = _max_abs(r_new)
+        if err_new < err:
+            return err_new
+        scale *= 0.5
+    return -1.0
+
+
+@njit
+def forward_kinematics(a, b, home, lengths, guess, tol, max_iterations, q_out):
+    """kinematics.forward_kinematics, compiled: Newton-Raphson with backtracking. Writes
+    the pose into ``q_out``; returns (status, iterations, residual)."""
+    if not _start_pose(lengths, guess, home, q_out):
         return INVALID_INPUT, 0, math.inf
     r = np.empty(6)
     J = np.empty((6, 6))
@@ -145,45 +174,51 @@ def forward_kinematics(a, b, home, lengths, guess, tol, max_iterations, q_out):
     q_new = np.empty(6)
     r_new = np.empty(6)
     ik_residual_jacobian(q_out, lengths, a, b, r, J, True)
-    have_jacobian = True
     err = _max_abs(r)
     iteration = 0
     while err > tol:
         if iteration == max_iterations:
             return MAX_ITERATIONS, iteration, err
-        if not have_jacobian:
+        if iteration > 0:  # the backtracking evaluated r at q_out but not J
             ik_residual_jacobian(q_out, lengths, a, b, r_new, J, True)
-        info = solve6(J, r, step)
-        if info != 0:
-            return SINGULAR, iteration, err
-        if _max_abs(step) > LARGE_STEP and np.linalg.cond(J) > SINGULAR_CONDITION:
+        if not _newton_step(J, r, step):
             return SINGULAR, iteration, err
         iteration += 1
-        scale = 1.0
-        accepted = False
-        err_new = err
-        for _ in range(8):
-            for i in range(6):
-                q_new[i] = q_out[i] - scale * step[i]
-            ik_residual_jacobian(q_new, lengths, a, b, r_new, J, False)
-            err_new = _max_abs(r_new)
-            if err_new < err:
-                accepted = True
-                break
-            scale *= 0.5
-        if not accepted:
+        err_new = _backtrack(q_out, step, err, lengths, a, b, q_new, r_new, J)
+        if err_new < 0.0:
             return MAX_ITERATIONS, iteration, err
         if q_new[2] <= 0.0:
             return MIRROR, iteration, err
         for i in range(6):
             q_out[i] = q_new[i]
             r[i] = r_new[i]
-        have_jacobian = False
         err = err_new
     return CONVERGED, iteration, err
 
 
 # -- the estimator (estimator.PoseEstimator._step; tracker.AlphaBetaGammaTracker) -----------
+def _layout(*sizes):
+    """Offsets of consecutive blocks of ``sizes`` in a parameter vector, and its size."""
+    return tuple(int(v) for v in np.cumsum((0,) + sizes))
+
+
+def pack(sizes, *blocks) -> np.ndarray:
+    """The blocks (arrays or numbers, flattened row-major) as one contiguous float64 vector:
+    a kernel's constant parameters, built once per system (one argument to pass per call)."""
+    flat = [np.asarray(block, dtype=float).ravel() for block in blocks]
+    assert tuple(f.size for f in flat) == tuple(sizes), (tuple(f.size for f in flat), sizes)
+    return np.ascontiguousarray(np.concatenate(flat))
+
+
+#: kernels.estimator_step's parameters: F_len (3x3), K_len (3), F_pose, K_pose, a (6x3),
+#: b (6x3), home (6), tol, max_iterations.
+ESTIMATOR_PARAMS = (9, 3, 9, 3, 18, 18, 6, 1, 1)
+_E_FL, _E_KL, _E_FP, _E_KP, _E_A, _E_B, _E_HOME, _E_TOL, _E_IT, _E_END = _layout(
+    *ESTIMATOR_PARAMS)
+#: The estimator's output vector (estimator.OUTPUTS) and state sizes.
+ESTIMATOR_OUTPUTS, ESTIMATOR_STATE = 33, 42
+
+
 @njit
 def _predict(F, s, out):
     """out (3, 6) = F (3x3) @ s (3, 6)."""
@@ -193,30 +228,59 @@ def _predict(F, s, out):
 
 
 @njit
-def estimator_step(x, z, F_len, K_len, F_pose, K_pose, a, b, home, tol, max_iterations,
-                   x_next, y):
-    """One 3 ms step of the paper's estimator: length tracker on ``z``, FK warm-started
-    from the pose tracker's prediction then the last converged pose, pose tracker.
-    ``x`` (42) -> ``x_next`` (42); ``y`` (33) the outputs of estimator.OUTPUTS."""
-    s_len = x[0:18].reshape(3, 6)
-    s_pose = x[18:36].reshape(3, 6)
-    lengths = np.empty((3, 6))
-    pose = np.empty((3, 6))
-    _predict(F_len, s_len, lengths)
-    _predict(F_pose, s_pose, pose)
+def _track_lengths(K, z, lengths):
+    """Correct the length tracker's prediction by ``z`` where it is finite; returns whether
+    every length was."""
     all_finite = True
     for j in range(6):
         rj = z[j] - lengths[0, j]
         if math.isfinite(rj):
             for i in range(3):
-                lengths[i, j] += K_len[i] * rj
+                lengths[i, j] += K[i] * rj
         else:
             all_finite = False
+    return all_finite
+
+
+@njit
+def _pack_estimate(lengths, pose, last_good, converged, iterations, residual, out):
+    """out = [y (33): estimator.OUTPUTS; x_next (42): length tracker, pose tracker, last
+    converged pose]."""
+    n = ESTIMATOR_OUTPUTS
+    for j in range(6):
+        out[j] = lengths[0, j]
+        out[6 + j] = lengths[1, j]
+        out[12 + j] = pose[0, j]
+        out[18 + j] = pose[1, j]
+        out[24 + j] = pose[2, j]
+        out[n + 36 + j] = last_good[j]
+        for i in range(3):
+            out[n + 6 * i + j] = lengths[i, j]
+            out[n + 18 + 6 * i + j] = pose[i, j]
+    out[30] = 1.0 if converged else 0.0
+    out[31] = float(iterations)
+    out[32] = residual
+
+
+@njit
+def estimator_step(x, z, p, out):
+    """One 3 ms step of the paper's estimator: length tracker on ``z``, FK warm-started
+    from the pose tracker's prediction then the last converged pose, pose tracker.
+    ``x`` (42) the state; ``p`` the parameters (ESTIMATOR_PARAMS); ``out`` (75) = [y (33),
+    x_next (42)] (:func:`_pack_estimate`)."""
+    a = p[_E_A:_E_B].reshape(6, 3)
+    b = p[_E_B:_E_HOME].reshape(6, 3)
+    home = p[_E_HOME:_E_TOL]
+    tol, max_iterations = p[_E_TOL], int(p[_E_IT])
+    lengths = np.empty((3, 6))
+    pose = np.empty((3, 6))
+    _predict(p[_E_FL:_E_KL].reshape(3, 3), x[0:18].reshape(3, 6), lengths)
+    _predict(p[_E_FP:_E_KP].reshape(3, 3), x[18:36].reshape(3, 6), pose)
     last_good = x[36:42].copy()
     converged = False
     iterations = 0
     residual = math.inf
-    if all_finite:
+    if _track_lengths(p[_E_KL:_E_FP], z, lengths):
         q = np.empty(6)
         status, its, residual = forward_kinematics(a, b, home, lengths[0], pose[0].copy(),
                                                    tol, max_iterations, q)
@@ -227,53 +291,76 @@ def estimator_step(x, z, F_len, K_len, F_pose, K_pose, a, b, home, tol, max_iter
             iterations += its
         converged = status == CONVERGED
         if converged:
+            K = p[_E_KP:_E_A]
             for j in range(6):
                 rj = q[j] - pose[0, j]
                 for i in range(3):
-                    pose[i, j] += K_pose[i] * rj
+                    pose[i, j] += K[i] * rj
                 last_good[j] = q[j]
-    for i in range(3):
-        for j in range(6):
-            x_next[6 * i + j] = lengths[i, j]
-            x_next[18 + 6 * i + j] = pose[i, j]
-    for j in range(6):
-        x_next[36 + j] = last_good[j]
-        y[j] = lengths[0, j]
-        y[6 + j] = lengths[1, j]
-        y[12 + j] = pose[0, j]
-        y[18 + j] = pose[1, j]
-        y[24 + j] = pose[2, j]
-    y[30] = 1.0 if converged else 0.0
-    y[31] = float(iterations)
-    y[32] = residual
+    _pack_estimate(lengths, pose, last_good, converged, iterations, residual, out)
 
 
 # -- the plate's nominal model (nominal_model.NominalPlateModel.terms, Eq. 1) ---------------
 @njit
-def plate_terms(mass, I, q, qdot, M0, C0, G0):
-    """M0(q), C0(q, qdot), G0 of the plate (see nominal_model)."""
+def _mul3(A, B, out):
+    """out = A @ B (3x3)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@njit
+def _add_cross_columns(sign, w, B, out):
+    """out += sign * S(w) @ B (3x3): each column of B crossed with w on the left."""
+    for j in range(3):
+        out[0, j] += sign * (w[1] * B[2, j] - w[2] * B[1, j])
+        out[1, j] += sign * (w[2] * B[0, j] - w[0] * B[2, j])
+        out[2, j] += sign * (w[0] * B[1, j] - w[1] * B[0, j])
+
+
+@njit
+def _rate_matrices(q, qdot, W, X):
+    """W(eta) (omega_U = W eta_dot) and X = Wdot(u) + K(u) of nominal_model.terms."""
     ca, sa = math.cos(q[3]), math.sin(q[3])
     cb, sb = math.cos(q[4]), math.sin(q[4])
     ua, ub, ug = qdot[3], qdot[4], qdot[5]
-    W = np.array([[1.0, 0.0, -sb], [0.0, ca, sa * cb], [0.0, -sa, ca * cb]])
-    IW = I @ W
-    w0, w1, w2 = ua - sb * ug, ca * ub + sa * cb * ug, -sa * ub + ca * cb * ug
-    Iw0 = IW[0, 0] * ua + IW[0, 1] * ub + IW[0, 2] * ug
-    Iw1 = IW[1, 0] * ua + IW[1, 1] * ub + IW[1, 2] * ug
-    Iw2 = IW[2, 0] * ua + IW[2, 1] * ub + IW[2, 2] * ug
-    X = np.array([
-        [0.0, -cb * ug, -cb * ub],
-        [-sa * ub + ca * cb * ug, -sa * ua - sa * sb * ug, ca * cb * ua - sa * sb * ub],
-        [-ca * ub - sa * cb * ug, -ca * ua - ca * sb * ug, -sa * cb * ua - ca * sb * ub]])
-    S_w = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
-    S_Iw = np.array([[0.0, -Iw2, Iw1], [Iw2, 0.0, -Iw0], [-Iw1, Iw0, 0.0]])
-    C = W.T @ (I @ X + S_w @ IW - S_Iw @ W)
-    P = W.T @ IW
+    W[0, 0], W[0, 1], W[0, 2] = 1.0, 0.0, -sb
+    W[1, 0], W[1, 1], W[1, 2] = 0.0, ca, sa * cb
+    W[2, 0], W[2, 1], W[2, 2] = 0.0, -sa, ca * cb
+    X[0, 0], X[0, 1], X[0, 2] = 0.0, -cb * ug, -cb * ub
+    X[1, 0] = -sa * ub + ca * cb * ug
+    X[1, 1] = -sa * ua - sa * sb * ug
+    X[1, 2] = ca * cb * ua - sa * sb * ub
+    X[2, 0] = -ca * ub - sa * cb * ug
+    X[2, 1] = -ca * ua - ca * sb * ug
+    X[2, 2] = -sa * cb * ua - ca * sb * ub
+
+
+@njit
+def plate_terms(mass, I, q, qdot, M0, C0, G0):
+    """M0(q), C0(q, qdot), G0 of the plate (see nominal_model), with 3x3 loops (no BLAS
+    call, which costs more than the arithmetic at this size)."""
+    m = np.empty((7, 3, 3))
+    W, X, IW, inner, WT, C, P = m[0], m[1], m[2], m[3], m[4], m[5], m[6]
+    _rate_matrices(q, qdot, W, X)
+    _mul3(I, W, IW)
+    w = np.empty(3)
+    Iw = np.empty(3)
+    for i in range(3):
+        w[i] = W[i, 0] * qdot[3] + W[i, 1] * qdot[4] + W[i, 2] * qdot[5]
+        Iw[i] = IW[i, 0] * qdot[3] + IW[i, 1] * qdot[4] + IW[i, 2] * qdot[5]
+        for j in range(3):
+            WT[i, j] = W[j, i]
+    _mul3(I, X, inner)  # I X + S(w) I W - S(I w) W
+    _add_cross_columns(1.0, w, IW, inner)
+    _add_cross_columns(-1.0, Iw, W, inner)
     for i in range(6):
         G0[i] = 0.0
         for j in range(6):
             M0[i, j] = 0.0
             C0[i, j] = 0.0
+    _mul3(WT, inner, C)
+    _mul3(WT, IW, P)
     for i in range(3):
         M0[i, i] = mass
         for j in range(3):
@@ -283,6 +370,42 @@ def plate_terms(mass, I, q, qdot, M0, C0, G0):
 
 
 # -- the laws (controllers.TaskSpaceController, JointSpacePidController) --------------------
+#: The controllers' output vector (controllers.OUTPUTS): force, saturated, sliding, w2_norm,
+#: v2. Their ``out`` buffer is [y (25), x_next (the state's size)].
+CONTROLLER_OUTPUTS = 25
+#: kernels.task_space_step's parameters: Kp (6x6), Kv (6x6), S (6), Ki (6), integrates,
+#: r0, r1, v2_scale, eps2, mass, inertia (3x3), ff_on, coulomb (6), viscous (6), inv_v,
+#: a (6x3), b (6x3), limit, period.
+TASK_SPACE_PARAMS = (36, 36, 6, 6, 1, 1, 1, 1, 1, 1, 9, 1, 6, 6, 1, 18, 18, 1, 1)
+(_T_KP, _T_KV, _T_S, _T_KI, _T_INT, _T_R0, _T_R1, _T_V2S, _T_EPS2, _T_MASS, _T_I, _T_FF,
+ _T_FC, _T_FV, _T_INV, _T_A, _T_B, _T_LIM, _T_PER, _T_END) = _layout(*TASK_SPACE_PARAMS)
+#: kernels.joint_pid_step's parameters: kp, ki, kd, zero_slope, ff_on, coulomb (6),
+#: viscous (6), inv_v, a (6x3), b (6x3), limit, period.
+JOINT_PID_PARAMS = (1, 1, 1, 1, 1, 6, 6, 1, 18, 18, 1, 1)
+(_J_KP, _J_KI, _J_KD, _J_ZS, _J_FF, _J_FC, _J_FV, _J_INV, _J_A, _J_B, _J_LIM, _J_PER,
+ _J_END) = _layout(*JOINT_PID_PARAMS)
+
+
+@njit
+def _all_finite(v):
+    for i in range(v.size):
+        if not math.isfinite(v[i]):
+            return False
+    return True
+
+
+@njit
+def _desired_leg_motion(reference, a, b, l_d, ldot_d):
+    """``l_d = IK(q_d)``, ``ldot_d = J(q_d) qdot_d`` (controllers.desired_leg_motion)."""
+    J_d = np.empty((6, 6))
+    ik_residual_jacobian(reference[0:6], np.zeros(6), a, b, l_d, J_d, True)
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            acc += J_d[i, j] * reference[6 + j]
+        ldot_d[i] = acc
+
+
 @njit
 def _friction_feed_forward(ff_on, coulomb, viscous, inv_v, ldot_d, out):
     for i in range(6):
@@ -291,136 +414,161 @@ def _friction_feed_forward(ff_on, coulomb, viscous, inv_v, ldot_d, out):
 
 
 @njit
-def _saturate_and_pack(force, ok, x, extra_next, sliding, w2_norm, v2, limit, x_next, y,
-                       saturated):
+def _saturate_and_pack(force, ok, x, sliding, w2_norm, v2, limit, out):
     """The ForceController step's tail: hold the last force if the law failed, clip at
-    +/- limit, pack the outputs (force, saturated, sliding, w2_norm, v2)."""
-    n_extra = x.size - 6
+    +/- limit, write y = (force, saturated, sliding, w2_norm, v2) and x_next = (the clipped
+    force, the extra state unchanged) into ``out``."""
+    n = CONTROLLER_OUTPUTS
     for i in range(6):
         f = force[i] if ok else x[i]
         c = min(max(f, -limit), limit)
-        saturated[i] = 1.0 if c != f else 0.0
-        y[i] = c
-        y[6 + i] = saturated[i]
-        y[12 + i] = sliding[i] if ok else 0.0
-        y[19 + i] = v2[i] if ok else 0.0
-        x_next[i] = c
-    y[18] = w2_norm if ok else 0.0
-    for i in range(n_extra):
-        x_next[6 + i] = extra_next[i] if ok else x[6 + i]
+        out[i] = c
+        out[6 + i] = 1.0 if c != f else 0.0
+        out[12 + i] = sliding[i] if ok else 0.0
+        out[19 + i] = v2[i] if ok else 0.0
+        out[n + i] = c
+    out[18] = w2_norm if ok else 0.0
+    for i in range(x.size - 6):
+        out[n + 6 + i] = x[6 + i]
 
 
 @njit
-def task_space_step(x, q, qdot, reference, Kp, Kv, S, Ki, integrates, r0, r1, v2_scale,
-                    eps2, mass, inertia, ff_on, coulomb, viscous, inv_v, a, b, limit,
-                    period, x_next, y):
-    """RNTC / NCFFC (Eq. 13 + 15), saturation and the integral's anti-windup: one sample.
-    ``x`` = [last force (6), integral (6 if ``integrates``)]; ``y`` (25) = OUTPUTS."""
-    q_err = np.empty(6)
-    qdot_err = np.empty(6)
-    s = np.empty(6)
+def _any_saturated(out):
+    for i in range(6):
+        if out[6 + i] > 0.0:
+            return True
+    return False
+
+
+@njit
+def _tracking_errors(q, qdot, reference, S, q_err, qdot_err, s):
+    """``q~ = q - q_d``, ``q~dot = qdot - qdot_d``, ``s = q~dot + S q~``."""
     for i in range(6):
         q_err[i] = q[i] - reference[i]
         qdot_err[i] = qdot[i] - reference[6 + i]
         s[i] = qdot_err[i] + S[i] * q_err[i]
+
+
+@njit
+def _robust_term(r0, r1, v2_scale, eps2, q_err, qdot_err, s, v2):
+    """Eq. 15: ``v2`` (written) and ``||w2||`` (returned); zeros without robust term."""
+    for i in range(6):
+        v2[i] = 0.0
+    if not (r0 > 0.0 or r1 > 0.0):
+        return 0.0
+    rho3 = r0
+    if r1 > 0.0:
+        acc = 0.0
+        for i in range(6):
+            acc += q_err[i] * q_err[i] + qdot_err[i] * qdot_err[i]
+        rho3 += r1 * math.sqrt(acc)
+    acc = 0.0
+    for i in range(6):
+        acc += (rho3 * s[i]) ** 2
+    w2_norm = math.sqrt(acc)
+    scale = -rho3 * v2_scale / max(w2_norm, eps2)
+    for i in range(6):
+        v2[i] = scale * (rho3 * s[i])
+    return w2_norm
+
+
+@njit
+def _task_torque(p, x, q, qdot, reference, q_err, qdot_err, v2, tau):
+    """Eq. 13's bracket: ``tau = G0 + M0 qddot_r + C0 qdot_r - Kp q~ - Kv q~dot + v2``
+    (``- Ki x`` with the integral)."""
     M0 = np.empty((6, 6))
     C0 = np.empty((6, 6))
     G0 = np.empty(6)
-    plate_terms(mass, inertia, q, qdot, M0, C0, G0)
-    v2 = np.zeros(6)
-    w2_norm = 0.0
-    if r0 > 0.0 or r1 > 0.0:
-        rho3 = r0
-        if r1 > 0.0:
-            acc = 0.0
-            for i in range(6):
-                acc += q_err[i] * q_err[i] + qdot_err[i] * qdot_err[i]
-            rho3 += r1 * math.sqrt(acc)
-        acc = 0.0
-        for i in range(6):
-            acc += (rho3 * s[i]) ** 2
-        w2_norm = math.sqrt(acc)
-        scale = -rho3 * v2_scale / max(w2_norm, eps2)
-        for i in range(6):
-            v2[i] = scale * (rho3 * s[i])
-    tau = np.empty(6)
+    plate_terms(p[_T_MASS], p[_T_I:_T_FF].reshape(3, 3), q, qdot, M0, C0, G0)
+    Kp = p[_T_KP:_T_KV].reshape(6, 6)
+    Kv = p[_T_KV:_T_S].reshape(6, 6)
+    S, Ki, integrates = p[_T_S:_T_KI], p[_T_KI:_T_INT], p[_T_INT] > 0.0
+    qddot_r = np.empty(6)
+    qdot_r = np.empty(6)
+    for j in range(6):
+        qddot_r[j] = reference[12 + j] - S[j] * qdot_err[j]
+        qdot_r[j] = reference[6 + j] - S[j] * q_err[j]
     for i in range(6):
         t = G0[i]
         for j in range(6):
-            t += (M0[i, j] * (reference[12 + j] - S[j] * qdot_err[j])
-                  + C0[i, j] * (reference[6 + j] - S[j] * q_err[j])
+            t += (M0[i, j] * qddot_r[j] + C0[i, j] * qdot_r[j]
                   - Kp[i, j] * q_err[j] - Kv[i, j] * qdot_err[j])
         tau[i] = t + v2[i]
         if integrates:
             tau[i] -= Ki[i] * x[6 + i]
-    r = np.empty(6)
-    J = np.empty((6, 6))
-    ik_residual_jacobian(q, np.zeros(6), a, b, r, J, True)
-    force = np.empty(6)
-    ok = True
-    for i in range(6):
-        if not math.isfinite(tau[i]):
-            ok = False
-        for j in range(6):
-            if not math.isfinite(J[i, j]):
-                ok = False
-    if ok:
-        ok = solve6(J.T.copy(), tau, force) == 0
-    if ok and ff_on:
-        J_d = np.empty((6, 6))
-        ik_residual_jacobian(reference[0:6], np.zeros(6), a, b, r, J_d, True)
-        ldot_d = J_d @ reference[6:12]
-        ff = np.empty(6)
-        _friction_feed_forward(ff_on, coulomb, viscous, inv_v, ldot_d, ff)
-        for i in range(6):
-            force[i] += ff[i]
-    for i in range(6):
-        if not math.isfinite(force[i]):
-            ok = False
-    saturated = np.empty(6)
-    extra_next = x[6:].copy()
-    _saturate_and_pack(force, ok, x, extra_next, s, w2_norm, v2, limit, x_next, y,
-                       saturated)
-    if ok and integrates:
-        any_saturated = False
-        for i in range(6):
-            if saturated[i] > 0.0:
-                any_saturated = True
-        if not any_saturated:
-            for i in range(6):
-                x_next[6 + i] = x[6 + i] + period * q_err[i]
 
 
 @njit
-def joint_pid_step(x, lengths, rates, reference, kp, ki, kd, zero_slope, ff_on, coulomb,
-                   viscous, inv_v, a, b, limit, period, x_next, y):
+def _task_force(q, tau, a, b, force):
+    """``force = J(q)^-T tau`` (solving with J^T); False if J or tau is not finite or J is
+    singular (controllers.solve_transposed)."""
+    r = np.empty(6)
+    J = np.empty((6, 6))
+    ik_residual_jacobian(q, np.zeros(6), a, b, r, J, True)
+    if not (_all_finite(tau) and _all_finite(J.reshape(36))):
+        return False
+    return solve6(J.T.copy(), tau, force) == 0
+
+
+@njit
+def task_space_step(x, q, qdot, reference, p, out):
+    """RNTC / NCFFC (Eq. 13 + 15), saturation and the integral's anti-windup: one sample.
+    ``x`` = [last force (6), integral (6 with Ki)]; ``p`` the parameters
+    (TASK_SPACE_PARAMS); ``out`` = [y (25) = controllers.OUTPUTS, x_next]."""
+    q_err = np.empty(6)
+    qdot_err = np.empty(6)
+    s = np.empty(6)
+    _tracking_errors(q, qdot, reference, p[_T_S:_T_KI], q_err, qdot_err, s)
+    v2 = np.empty(6)
+    w2_norm = _robust_term(p[_T_R0], p[_T_R1], p[_T_V2S], p[_T_EPS2], q_err, qdot_err, s, v2)
+    tau = np.empty(6)
+    _task_torque(p, x, q, qdot, reference, q_err, qdot_err, v2, tau)
+    a, b = p[_T_A:_T_B].reshape(6, 3), p[_T_B:_T_LIM].reshape(6, 3)
+    force = np.empty(6)
+    ok = _task_force(q, tau, a, b, force)
+    if ok and p[_T_FF] > 0.0:
+        l_d = np.empty(6)
+        ldot_d = np.empty(6)
+        ff = np.empty(6)
+        _desired_leg_motion(reference, a, b, l_d, ldot_d)
+        _friction_feed_forward(True, p[_T_FC:_T_FV], p[_T_FV:_T_INV], p[_T_INV], ldot_d, ff)
+        for i in range(6):
+            force[i] += ff[i]
+    ok = ok and _all_finite(force)
+    _saturate_and_pack(force, ok, x, s, w2_norm, v2, p[_T_LIM], out)
+    if ok and p[_T_INT] > 0.0 and not _any_saturated(out):  # anti-windup
+        for i in range(6):
+            out[CONTROLLER_OUTPUTS + 6 + i] = x[6 + i] + p[_T_PER] * q_err[i]
+
+
+@njit
+def joint_pid_step(x, lengths, rates, reference, p, out):
     """PIDFFC / PID per cylinder, saturation and clamping anti-windup: one sample.
-    ``x`` = [last force (6), integral of e (6)]; ``y`` (25) = OUTPUTS."""
+    ``x`` = [last force (6), integral of e (6)]; ``p`` the parameters (JOINT_PID_PARAMS);
+    ``out`` = [y (25) = controllers.OUTPUTS, x_next (12)]."""
     l_d = np.empty(6)
-    J_d = np.empty((6, 6))
-    ik_residual_jacobian(reference[0:6], np.zeros(6), a, b, l_d, J_d, True)
-    ldot_d = J_d @ reference[6:12]
+    ldot_d = np.empty(6)
+    _desired_leg_motion(reference, p[_J_A:_J_B].reshape(6, 3), p[_J_B:_J_LIM].reshape(6, 3),
+                        l_d, ldot_d)
     ff = np.empty(6)
-    _friction_feed_forward(ff_on, coulomb, viscous, inv_v, ldot_d, ff)
+    _friction_feed_forward(p[_J_FF] > 0.0, p[_J_FC:_J_FV], p[_J_FV:_J_INV], p[_J_INV],
+                           ldot_d, ff)
+    kp, ki, kd, zero_slope = p[_J_KP], p[_J_KI], p[_J_KD], p[_J_ZS]
     e = np.empty(6)
     force = np.empty(6)
     sliding = np.empty(6)
-    ok = True
     for i in range(6):
         e[i] = l_d[i] - lengths[i]
         edot = ldot_d[i] - rates[i]
         force[i] = kp * e[i] + ki * x[6 + i] + kd * edot + ff[i]
         sliding[i] = -(edot + zero_slope * e[i])
-        if not math.isfinite(force[i]):
-            ok = False
-    saturated = np.empty(6)
-    extra_next = x[6:].copy()
-    _saturate_and_pack(force, ok, x, extra_next, sliding, 0.0, np.zeros(6), limit, x_next,
-                       y, saturated)
+    ok = _all_finite(force)
+    _saturate_and_pack(force, ok, x, sliding, 0.0, np.zeros(6), p[_J_LIM], out)
     if ok:
+        n, period = CONTROLLER_OUTPUTS, p[_J_PER]
         for i in range(6):
-            winding_up = saturated[i] > 0.0 and e[i] * force[i] > 0.0
-            x_next[6 + i] = x[6 + i] if winding_up else x[6 + i] + period * e[i]
+            winding_up = out[6 + i] > 0.0 and e[i] * force[i] > 0.0
+            out[n + 6 + i] = x[6 + i] if winding_up else x[6 + i] + period * e[i]
 
 
 # -- the plant truth (plant.PlatformTruth.evaluate) -----------------------------------------

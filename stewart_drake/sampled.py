@@ -23,13 +23,24 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 SAMPLE_PERIOD = 0.003
 
 
+def read_only(x) -> np.ndarray:
+    """A read-only float64 copy of ``x``: a state as :meth:`SampledSystem._step_into` sees
+    it in a context (Drake's view of the discrete state), for calling the step outside one
+    (tests); a compiled kernel then keeps a single specialisation."""
+    x = np.array(x, dtype=float)
+    x.flags.writeable = False
+    return x
+
+
 class SampledSystem(LeafSystem):
     """Base of a discrete stage whose outputs are ``step(x_k, u_k)``, held for one period.
 
     A subclass declares its input ports, calls :meth:`_declare_sampled_state` once and
-    :meth:`_declare_sampled_output` for each output, and implements :meth:`_step`, which
-    returns ``(x_next, y)``: the state to commit at the next sample and the concatenated
-    output vector. ``_step`` must depend only on the discrete state and the inputs.
+    :meth:`_declare_sampled_output` for each output, and implements either :meth:`_step`,
+    which returns ``(x_next, y)``: the state to commit at the next sample and the
+    concatenated output vector, or (faster: no allocation) :meth:`_step_into`, which writes
+    ``[y, x_next]`` into a buffer the cache owns. Either must depend only on the discrete
+    state and the inputs.
     """
 
     def __init__(self, period: float = SAMPLE_PERIOD, offset: float = 0.0):
@@ -37,18 +48,20 @@ class SampledSystem(LeafSystem):
         self.period = float(period)
         self.offset = float(offset)
         self._output_size = 0
+        self._state_size = 0
         self._state_index = None
         self._step_cache = None
+        self._single_group = None  # the state is the only discrete group (set at first use)
 
     # -- declaration helpers ----------------------------------------------------------
     def _declare_sampled_state(self, x0) -> None:
         x0 = np.asarray(x0, dtype=float)
+        self._state_size = x0.size
         self._state_index = self.DeclareDiscreteState(BasicVector(x0))
         self._step_cache = self.DeclareCacheEntry(
             description="sampled step",
-            value_producer=ValueProducer(
-                allocate=AbstractValue.Make(object()).Clone,
-                calc=self._calc_step_cache),
+            value_producer=ValueProducer(allocate=self._allocate_step,
+                                         calc=self._calc_step_cache),
             prerequisites_of_calc={self.xd_ticket(), self.all_input_ports_ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._commit)
 
@@ -56,25 +69,51 @@ class SampledSystem(LeafSystem):
         start = self._output_size
         self._output_size += size
         stop = self._output_size
+        step = self._step_cache
 
         def calc(context, output):
-            output.SetFromVector(self._step_cache.Eval(context)[1][start:stop])
+            output.SetFromVector(step.EvalAbstract(context).get_value()[start:stop])
 
         return self.DeclareVectorOutputPort(
             name, size, calc, prerequisites_of_calc={self._step_cache.ticket()})
 
     # -- mechanism --------------------------------------------------------------------
+    # The cache holds one float vector [y, x_next] per context (its own copy: a context's
+    # Clone deep-copies it), rewritten in place by each step; an output port copies its
+    # slice of y, the periodic update copies x_next into the discrete state.
+    def _allocate_step(self):
+        return AbstractValue.Make(np.zeros(self._output_size + self._state_size))
+
     def _calc_step_cache(self, context, abstract_value) -> None:
-        x = context.get_discrete_state(self._state_index).get_value()
-        x_next, y = self._step(context, np.array(x))
-        abstract_value.set_value((np.asarray(x_next, dtype=float), np.asarray(y, dtype=float)))
+        if self._single_group is None:
+            self._single_group = self.num_discrete_state_groups() == 1
+        if self._single_group:
+            x = context.get_discrete_state_vector().value()
+        else:
+            x = context.get_discrete_state(self._state_index).value()
+        self._step_into(context, x, abstract_value.get_value())
 
     def _commit(self, context, discrete_state) -> None:
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            self._step_cache.Eval(context)[0])
+        discrete_state.set_value(
+            self._state_index,
+            self._step_cache.EvalAbstract(context).get_value()[self._output_size:])
+
+    def _step_into(self, context, x: np.ndarray, out: np.ndarray) -> None:
+        """Write ``[y, x_next]`` of the step from the read-only state ``x`` into ``out``
+        (by default from :meth:`_step`)."""
+        x_next, y = self._step(context, np.array(x))
+        out[:self._output_size] = y
+        out[self._output_size:] = x_next
 
     def _step(self, context, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
+
+    def _step_from_buffer(self, context, x) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_next, y)`` of :meth:`_step_into` on the state ``x``: a subclass's
+        :meth:`_step` when it implements :meth:`_step_into`."""
+        out = np.empty(self._output_size + self._state_size)
+        self._step_into(context, read_only(x), out)
+        return out[self._output_size:], out[:self._output_size]
 
     # -- user helpers -----------------------------------------------------------------
     def set_state(self, context, x) -> None:

@@ -20,9 +20,6 @@ KNOWN = {
     "faults.FaultConfig.validate": 25,
     "study.report.markdown": 25,
     "supervisor.Supervisor._detect": 16,
-    # issue 7's numba kernels: flat compiled loops (inlined on purpose, for speed)
-    "kernels.forward_kinematics": 22,
-    "kernels.task_space_step": 27,
 }
 
 
