@@ -4,7 +4,8 @@
 - integrator: fixed-step semi-explicit Euler at 0.5 ms;
 - stages: the numpy steps (``PoseEstimator.reference_step``, ``ForceController
   .reference_step``, ``PlatformTruth.reference_evaluate`` and the numpy gyro), which are
-  the code the compiled kernels replaced.
+  the code the compiled kernels replaced, in the SampledSystem mechanism of that time (a
+  cache entry holding a new ``(x_next, y)`` tuple per sample, read by ``CacheEntry.Eval``).
 
 ``with baseline_stages(): run(baseline_scenario(scenario))`` runs it.
 """
@@ -14,12 +15,19 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 
+import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import SimulatorConfig
 
-from stewart_drake.controllers import JointSpacePidController, TaskSpaceController
+from stewart_drake.controllers import (
+    ForceController,
+    JointSpacePidController,
+    TaskSpaceController,
+)
 from stewart_drake.estimator import PoseEstimator
 from stewart_drake.kinematics import body_angular_velocity
 from stewart_drake.plant import PlatformTruth
+from stewart_drake.sampled import SampledSystem
 from stewart_drake.sensors import RateGyro
 
 BASELINE_CLOSURE = dict(bushing_stiffness=1e7, bushing_lateral_stiffness=3e6,
@@ -62,12 +70,47 @@ def _gyro_true_value(self, context):
     return body_angular_velocity(eta, eta_dot)
 
 
+# The SampledSystem mechanism before issue 7 (bound when a stage is declared, so a stage
+# built inside baseline_stages keeps it).
+def _allocate_tuple(self):
+    return AbstractValue.Make(object())
+
+
+def _calc_tuple(self, context, abstract_value):
+    x = context.get_discrete_state(self._state_index).get_value()
+    x_next, y = self._step(context, np.array(x))
+    abstract_value.set_value((np.asarray(x_next, dtype=float), np.asarray(y, dtype=float)))
+
+
+def _commit_tuple(self, context, discrete_state):
+    discrete_state.get_mutable_vector(self._state_index).SetFromVector(
+        self._step_cache.Eval(context)[0])
+
+
+def _declare_tuple_output(self, name, size):
+    start = self._output_size
+    self._output_size += size
+    stop = self._output_size
+
+    def calc(context, output):
+        output.SetFromVector(self._step_cache.Eval(context)[1][start:stop])
+
+    return self.DeclareVectorOutputPort(
+        name, size, calc, prerequisites_of_calc={self._step_cache.ticket()})
+
+
 @contextlib.contextmanager
 def baseline_stages():
     """Inside: every stage built or run uses its numpy step (the pre-issue-7 code)."""
     patches = [(PoseEstimator, "_step", _estimator_step),
-               (TaskSpaceController, "_step", _controller_step),
-               (JointSpacePidController, "_step", _controller_step),
+               (PoseEstimator, "_step_into", SampledSystem._step_into),
+               (ForceController, "_step", _controller_step),
+               (TaskSpaceController, "_step_into", SampledSystem._step_into),
+               (JointSpacePidController, "_step_into", SampledSystem._step_into),
+               (SampledSystem, "_allocate_step", _allocate_tuple),
+               (SampledSystem, "_calc_step_cache", _calc_tuple),
+               (SampledSystem, "_commit", _commit_tuple),
+               (SampledSystem, "_declare_sampled_output", _declare_tuple_output),
                (PlatformTruth, "evaluate", _truth_evaluate),
                (RateGyro, "_true_value", _gyro_true_value)]
     saved = [(cls, name, cls.__dict__[name]) for cls, name, _ in patches]

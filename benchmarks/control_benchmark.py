@@ -194,12 +194,20 @@ def benchmark(duration: float, repeats: int = 2) -> dict:
         "estimator_us": est["mean_us"],
         "controller_us": controllers["RNTC"]["mean_us"],
         "estimator_plus_controller_us": est["mean_us"] + controllers["RNTC"]["mean_us"],
+        # Medians next to the means: on shared cores a few preempted updates (p99 in
+        # "estimator" / "controllers") dominate a mean; the median is the update's own cost.
+        "estimator_median_us": est["median_us"],
+        "controller_median_us": controllers["RNTC"]["median_us"],
+        "estimator_plus_controller_median_us": est["median_us"]
+        + controllers["RNTC"]["median_us"],
         "closed_loop_realtime_factor": rntc.summary["realtime_factor"],
         "closed_loop_wall_time_s": rntc.wall_time,
         "closed_loop_simulated_s": rntc.simulated_time,
         "pidffc_realtime_factor": pidffc.summary["realtime_factor"],
         "estimator": est,
         "controllers_us": {kind: stats["mean_us"] for kind, stats in controllers.items()},
+        "controllers_median_us": {kind: stats["median_us"]
+                                  for kind, stats in controllers.items()},
         "controllers": controllers,
         "fk_mean_iterations": float(np.mean(fk[:, 1])),
         "rntc_max_translation_mm": rntc.summary["max_translation_mm"],
@@ -230,10 +238,14 @@ def main(argv=None) -> None:
     if args.json:
         print(json.dumps(result))
         return
-    print(f"estimator update      {result['estimator_us']:8.1f} us "
+    print(f"estimator update      {result['estimator_us']:8.1f} us mean, "
+          f"{result['estimator_median_us']:6.1f} us median "
           f"(FK {result['fk_mean_iterations']:.2f} Newton steps on average)")
     for kind, us in result["controllers_us"].items():
-        print(f"{kind:6s} update         {us:8.1f} us")
+        print(f"{kind:6s} update         {us:8.1f} us mean, "
+              f"{result['controllers_median_us'][kind]:6.1f} us median")
+    print(f"estimator + RNTC      {result['estimator_plus_controller_us']:8.1f} us mean, "
+          f"{result['estimator_plus_controller_median_us']:6.1f} us median (target <= 60)")
     print(f"RNTC closed loop      {result['closed_loop_realtime_factor']:8.2f} x realtime "
           f"({result['closed_loop_simulated_s']:.1f} s in "
           f"{result['closed_loop_wall_time_s']:.2f} s)")
