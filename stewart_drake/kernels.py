@@ -19,13 +19,17 @@ import numpy as np
 try:  # pragma: no cover - exercised by whichever environment runs the suite
     from numba import njit as _njit
 
-    def njit(function):
-        return _njit(cache=True, nogil=True)(function)
+    def njit(function=None, *, inline=False):
+        """numba.njit, cached; ``inline=True`` inlines a small helper into its callers
+        (numba IR inlining: no call, no boxing of the arguments)."""
+        def compile(f):
+            return _njit(cache=True, nogil=True, inline="always" if inline else "never")(f)
+        return compile if function is None else compile(function)
 
     COMPILED = True
 except ImportError:  # pragma: no cover
-    def njit(function):
-        return function
+    def njit(function=None, *, inline=False):
+        return (lambda f: f) if function is None else function
 
     COMPILED = False
 
@@ -120,7 +124,7 @@ def _max_abs(r):
     return m
 
 
-@njit
+@njit(inline=True)
 def _start_pose(lengths, guess, home, q_out):
     """Put the warm start (``home`` if ``guess`` is not finite) into ``q_out``; return
     whether the lengths are finite and positive (FK can be attempted)."""
@@ -136,30 +140,13 @@ def _start_pose(lengths, guess, home, q_out):
     return valid
 
 
-@njit
+@njit(inline=True)
 def _newton_step(J, r, step):
     """The Newton step ``J^-1 r``; False if J is singular (or a large step on an
     ill-conditioned J, kinematics.SINGULAR_CONDITION)."""
     if solve6(J, r, step) != 0:
         return False
     return not (_max_abs(step) > LARGE_STEP and np.linalg.cond(J) > SINGULAR_CONDITION)
-
-
-@njit
-def _backtrack(q, step, err, lengths, a, b, q_new, r_new, J):
-    """Halve the Newton step (at most 8 times) until the residual drops below ``err``:
-    ``q_new``, ``r_new`` hold the accepted pose and residual; returns its max |r|, or -1.0
-    when no step was accepted."""
-    scale = 1.0
-    for _ in range(8):
-        for i in range(6):
-            q_new[i] = q[i] - scale * step[i]
-        ik_residual_jacobian(q_new, lengths, a, b, r_new, J, False)
-        err_new = _max_abs(r_new)
-        if err_new < err:
-            return err_new
-        scale *= 0.5
-    return -1.0
 
 
 @njit
@@ -184,8 +171,19 @@ def forward_kinematics(a, b, home, lengths, guess, tol, max_iterations, q_out):
         if not _newton_step(J, r, step):
             return SINGULAR, iteration, err
         iteration += 1
-        err_new = _backtrack(q_out, step, err, lengths, a, b, q_new, r_new, J)
-        if err_new < 0.0:
+        scale = 1.0  # halve the step (at most 8 times) until the residual drops
+        accepted = False
+        err_new = err
+        for _ in range(8):
+            for i in range(6):
+                q_new[i] = q_out[i] - scale * step[i]
+            ik_residual_jacobian(q_new, lengths, a, b, r_new, J, False)
+            err_new = _max_abs(r_new)
+            if err_new < err:
+                accepted = True
+                break
+            scale *= 0.5
+        if not accepted:
             return MAX_ITERATIONS, iteration, err
         if q_new[2] <= 0.0:
             return MIRROR, iteration, err
@@ -227,7 +225,7 @@ def _predict(F, s, out):
             out[i, j] = F[i, 0] * s[0, j] + F[i, 1] * s[1, j] + F[i, 2] * s[2, j]
 
 
-@njit
+@njit(inline=True)
 def _track_lengths(K, z, lengths):
     """Correct the length tracker's prediction by ``z`` where it is finite; returns whether
     every length was."""
@@ -242,7 +240,7 @@ def _track_lengths(K, z, lengths):
     return all_finite
 
 
-@njit
+@njit(inline=True)
 def _pack_estimate(lengths, pose, last_good, converged, iterations, residual, out):
     """out = [y (33): estimator.OUTPUTS; x_next (42): length tracker, pose tracker, last
     converged pose]."""
