@@ -21,8 +21,6 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from stewart_drake.controllers import (
     ForceController,
-    JointSpacePidController,
-    TaskSpaceController,
 )
 from stewart_drake.estimator import PoseEstimator
 from stewart_drake.kinematics import body_angular_velocity
@@ -103,10 +101,7 @@ def _declare_tuple_output(self, name, size):
 def baseline_stages():
     """Inside: every stage built or run uses its numpy step (the pre-issue-7 code)."""
     patches = [(PoseEstimator, "_step", _estimator_step),
-               (PoseEstimator, "_step_into", SampledSystem._step_into),
                (ForceController, "_step", _controller_step),
-               (TaskSpaceController, "_step_into", SampledSystem._step_into),
-               (JointSpacePidController, "_step_into", SampledSystem._step_into),
                (SampledSystem, "_allocate_step", _allocate_tuple),
                (SampledSystem, "_calc_step_cache", _calc_tuple),
                (SampledSystem, "_commit", _commit_tuple),

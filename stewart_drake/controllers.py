@@ -42,7 +42,7 @@ from .gains import (
 from .geometry import PlatformGeometry
 from .kinematics import fast_kinematics, lu_solve
 from .nominal_model import NominalPlateModel
-from .sampled import SAMPLE_PERIOD, SampledSystem
+from .sampled import SAMPLE_PERIOD, SampledSystem, wraps_step_into
 
 _ZEROS6 = np.zeros(6)
 _ZEROS6.setflags(write=False)  # shared: returned by several methods
@@ -123,6 +123,7 @@ class ForceController(SampledSystem):
     # -- SampledSystem ----------------------------------------------------------------
     _compiled = False  # a subclass with a kernel sets it and implements _step_into
 
+    @wraps_step_into
     def _step(self, context, x: np.ndarray):
         """``(x_next, y)``: the compiled step if there is one, else :meth:`reference_step`."""
         if self._compiled:

@@ -24,7 +24,7 @@ from . import kernels
 from .errors import require
 from .geometry import PlatformGeometry
 from .kinematics import FKResult, forward_kinematics, inverse_kinematics
-from .sampled import SAMPLE_PERIOD, SampledSystem
+from .sampled import SAMPLE_PERIOD, SampledSystem, wraps_step_into
 from .tracker import AlphaBetaGammaTracker, TrackerConfig
 
 #: Output ports, in the order of the step's output vector, with their sizes.
@@ -127,6 +127,7 @@ class PoseEstimator(SampledSystem):
         :meth:`reference_step`): ``out = [y, x_next]``."""
         kernels.estimator_step(x, self._lengths_port.Eval(context), self._kernel_params, out)
 
+    @wraps_step_into
     def _step(self, context, x):
         """``(x_next, y)`` of the compiled step (what the tests hold to
         :meth:`reference_step`)."""

@@ -23,6 +23,14 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 SAMPLE_PERIOD = 0.003
 
 
+def wraps_step_into(function):
+    """Mark a subclass's ``_step`` that only wraps its :meth:`SampledSystem._step_into`
+    (for tests): any other ``_step`` of the class, a subclass's override or a patch, is what
+    the stage runs."""
+    function.wraps_step_into = True
+    return function
+
+
 def read_only(x) -> np.ndarray:
     """A read-only float64 copy of ``x``: a state as :meth:`SampledSystem._step_into` sees
     it in a context (Drake's view of the discrete state), for calling the step outside one
@@ -39,8 +47,10 @@ class SampledSystem(LeafSystem):
     :meth:`_declare_sampled_output` for each output, and implements either :meth:`_step`,
     which returns ``(x_next, y)``: the state to commit at the next sample and the
     concatenated output vector, or (faster: no allocation) :meth:`_step_into`, which writes
-    ``[y, x_next]`` into a buffer the cache owns. Either must depend only on the discrete
-    state and the inputs.
+    ``[y, x_next]`` into a buffer the cache owns, and then marks its ``_step`` (if any) with
+    :func:`wraps_step_into`. Either must depend only on the discrete state and the inputs.
+    A ``_step`` that is not such a wrapper (a subclass's, a patch applied before the stage
+    is built) is what runs.
     """
 
     def __init__(self, period: float = SAMPLE_PERIOD, offset: float = 0.0):
@@ -52,11 +62,15 @@ class SampledSystem(LeafSystem):
         self._state_index = None
         self._step_cache = None
         self._single_group = None  # the state is the only discrete group (set at first use)
+        self._runs_step = True  # _step, not _step_into (set by _declare_sampled_state)
 
     # -- declaration helpers ----------------------------------------------------------
     def _declare_sampled_state(self, x0) -> None:
         x0 = np.asarray(x0, dtype=float)
         self._state_size = x0.size
+        step = type(self)._step
+        self._runs_step = not (step is SampledSystem._step
+                               or getattr(step, "wraps_step_into", False))
         self._state_index = self.DeclareDiscreteState(BasicVector(x0))
         self._step_cache = self.DeclareCacheEntry(
             description="sampled step",
@@ -91,7 +105,10 @@ class SampledSystem(LeafSystem):
             x = context.get_discrete_state_vector().value()
         else:
             x = context.get_discrete_state(self._state_index).value()
-        self._step_into(context, x, abstract_value.get_value())
+        if self._runs_step:
+            SampledSystem._step_into(self, context, x, abstract_value.get_value())
+        else:
+            self._step_into(context, x, abstract_value.get_value())
 
     def _commit(self, context, discrete_state) -> None:
         discrete_state.set_value(
