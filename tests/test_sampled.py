@@ -1,0 +1,73 @@
+"""SampledSystem's mechanism: the cached [y, x_next] buffer of each context is its own, and a
+stage runs a ``_step`` override instead of its ``_step_into``."""
+
+import numpy as np
+
+from stewart_drake.sampled import SampledSystem, wraps_step_into
+
+
+class Accumulator(SampledSystem):
+    """x_{k+1} = x_k + u_k; outputs y = [x_k + u_k, 2 u_k] (written in place)."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("u", 2)
+        self._declare_sampled_state(np.zeros(2))
+        self._declare_sampled_output("sum", 2)
+        self._declare_sampled_output("double", 2)
+
+    def _step_into(self, context, x, out):
+        u = self.get_input_port(0).Eval(context)
+        out[0:2] = x + u
+        out[2:4] = 2.0 * u
+        out[4:6] = x + u
+
+    @wraps_step_into
+    def _step(self, context, x):
+        return self._step_from_buffer(context, x)
+
+
+class Doubler(Accumulator):
+    """An override of ``_step``: x_{k+1} = 2 x_k + u_k, outputs [2 x_k + u_k, u_k]."""
+
+    def _step(self, context, x):
+        u = self.get_input_port(0).Eval(context)
+        return 2.0 * x + u, np.concatenate([2.0 * x + u, u])
+
+
+def step(system, context, u):
+    system.get_input_port(0).FixValue(context, np.asarray(u, dtype=float))
+    out = np.concatenate([system.GetOutputPort(n).Eval(context) for n in ("sum", "double")])
+    context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+    return out
+
+
+def test_each_context_keeps_its_own_step_buffer():
+    system = Accumulator()
+    a = system.CreateDefaultContext()
+    np.testing.assert_array_equal(step(system, a, [1.0, 2.0]), [1.0, 2.0, 2.0, 4.0])
+    system.get_input_port(0).FixValue(a, [0.0, 1.0])
+    np.testing.assert_array_equal(system.GetOutputPort("sum").Eval(a), [1.0, 3.0])
+    b = a.Clone()  # the same state, input and cached step
+    np.testing.assert_array_equal(step(system, b, [10.0, 10.0]), [11.0, 12.0, 20.0, 20.0])
+    # a's cached step was not overwritten by b's: a commits its own x_next.
+    a.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(a))
+    np.testing.assert_array_equal(system.get_state(a), [1.0, 3.0])
+    np.testing.assert_array_equal(system.get_state(b), [11.0, 12.0])
+
+
+def test_the_step_from_buffer_equals_the_loop():
+    system = Accumulator()
+    context = system.CreateDefaultContext()
+    system.get_input_port(0).FixValue(context, [3.0, -1.0])
+    x_next, y = system._step(context, np.array([1.0, 1.0]))
+    np.testing.assert_array_equal(x_next, [4.0, 0.0])
+    np.testing.assert_array_equal(y, [4.0, 0.0, 6.0, -2.0])
+
+
+def test_an_overridden_step_is_what_runs():
+    system = Doubler()
+    context = system.CreateDefaultContext()
+    step(system, context, [1.0, 1.0])  # x: [0, 0] -> [1, 1]
+    np.testing.assert_array_equal(step(system, context, [1.0, 0.0]), [3.0, 2.0, 1.0, 0.0])
+    np.testing.assert_array_equal(system.get_state(context), [3.0, 2.0])
