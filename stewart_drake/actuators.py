@@ -10,10 +10,13 @@ samples of 3 ms later)::
     applied = LowPass_tau( (1 + gain_errors) * command(t - latency_samples * 3 ms) )
 
 :class:`Actuators` is that chain as a small Diagram of Drake primitives
-(``ZeroOrderHold`` + ``DiscreteTimeDelay`` -> ``Gain`` -> :class:`ForceLag`, each added only
-when it does something), with the input ``commanded_force`` and the output
-``applied_force`` (6, N).
+(``ZeroOrderHold`` chain -> ``Gain`` -> the lag, each added only when it does something),
+with the input ``commanded_force`` and the output ``applied_force`` (6, N).
 The default config is the identity (a ``PassThrough``): the paper's assumption.
+
+The lag is a C++ ``LinearSystem`` wherever the plant's timing allows (:func:`force_lag`,
+:class:`PlantTiming`), the Python :class:`ForceLag` elsewhere; all three forms give the
+plant the exact impulse of ``tau y' = u - y`` for an input held between samples.
 """
 
 import math
@@ -21,17 +24,78 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import (
-    DiscreteTimeDelay,
-    Gain,
-    PassThrough,
-    ZeroOrderHold,
-)
+from pydrake.systems.primitives import Gain, LinearSystem, PassThrough, ZeroOrderHold
 
 from .errors import require
 from .sampled import SAMPLE_PERIOD
 
 MAX_LATENCY_SAMPLES = 20  # 60 ms: far past what a 3 ms loop survives
+#: Fixed-step schemes that advance a continuous state by explicit Euler (``z += h z'``).
+EULER_SCHEMES = ("semi_explicit_euler", "explicit_euler")
+
+
+@dataclass(frozen=True)
+class PlantTiming:
+    """How the plant takes the drives' force (see :func:`force_lag`).
+
+    ``integrator_step``: the continuous plant's fixed integrator step (0: error control);
+    ``euler_grid``: that step is explicit Euler for a continuous state and the simulator
+    keeps to its grid (the step divides 3 ms and every timed event lies on it);
+    ``plant_step``: the discrete plant's time step (0: a continuous plant); ``offset``: the
+    digital stages' sample offset (``PlantConfig.sample_offset``)."""
+
+    integrator_step: float = 0.0
+    euler_grid: bool = False
+    plant_step: float = 0.0
+    offset: float = 0.0
+
+
+def _divides(step: float, period: float) -> bool:
+    ratio = period / step if step > 0 else math.inf
+    return math.isfinite(ratio) and abs(ratio - round(ratio)) < 1e-9
+
+
+def timing_for_scenario(scenario, live: bool = False) -> PlantTiming:
+    """The :class:`PlantTiming` of a scenario's plant and simulator (``live``: a Meshcat
+    visualizer publishes off the integrator's grid)."""
+    sim, plant = scenario.simulator, scenario.plant
+    step = 0.0 if sim.use_error_control else float(sim.max_step_size)
+    grid = (step > 0 and sim.integration_scheme in EULER_SCHEMES and not live
+            and _divides(step, SAMPLE_PERIOD) and _divides(step, scenario.logging.period))
+    return PlantTiming(integrator_step=step, euler_grid=grid, plant_step=plant.time_step,
+                       offset=plant.sample_offset)
+
+
+def force_lag(time_constant: float, timing: PlantTiming):
+    """The lag ``tau y' = u - y`` of an input held between samples, as the plant sees it:
+
+    * a discrete plant of step h (``timing.plant_step``) reads its input once per step, at
+      ``t_n`` before the updates of ``t_n``: a ``LinearSystem`` at period h whose state is
+      ``y(t_n)`` holds the plant's step force ``m y(t_n) + (1 - m) u_n`` (the mean of ``y``
+      over the step) and updates to ``y(t_{n+1}) = a y(t_n) + (1 - a) u_n`` (its events
+      fall at the plant's own: the same period, offset 0);
+    * a continuous plant on an explicit-Euler grid of step h (``timing.euler_grid``): a
+      continuous ``LinearSystem`` ``z' = (a - 1)/h (z - u)``, which the integrator's
+      step ``z += h z'`` makes exactly ``z_{n+1} = a z_n + (1 - a) u_n`` with the input
+      held over the step, output ``m z + (1 - m) u``: no event, so nothing to order
+      against the 3 ms updates (a discrete system at period h would be: ``n h`` and
+      ``k 3 ms`` differ by an ulp for many k);
+    * otherwise the Python :class:`ForceLag` (error-controlled integrators, other schemes,
+      a grid broken by Meshcat or the logging period).
+
+    ``a = exp(-h/tau)``, ``m = tau/h (1 - a)``: the exact response and its mean over a
+    step for an input held over it."""
+    tau = float(time_constant)
+    h = timing.plant_step or timing.integrator_step
+    if timing.plant_step <= 0 and not timing.euler_grid:
+        return ForceLag(tau, timing.integrator_step)
+    a1 = math.expm1(-h / tau)  # a - 1
+    m = -tau / h * a1
+    eye = np.eye(6)
+    if timing.plant_step > 0:
+        return LinearSystem((1.0 + a1) * eye, -a1 * eye, m * eye, (1.0 - m) * eye,
+                            time_period=timing.plant_step)
+    return LinearSystem(a1 / h * eye, -a1 / h * eye, m * eye, (1.0 - m) * eye)
 
 
 @dataclass
@@ -71,31 +135,34 @@ class ActuatorConfig:
 
 class Actuators(Diagram):
     """Commanded -> applied cylinder forces (see the module docstring). Input
-    ``commanded_force`` (6, N), output ``applied_force`` (6, N). ``integrator_step``: the
-    plant's fixed integration step, if it has one (see :class:`ForceLag`)."""
+    ``commanded_force`` (6, N), output ``applied_force`` (6, N). ``timing``: how the plant
+    takes the force (:class:`PlantTiming`; a number: the plant's fixed integration step,
+    with the Python :class:`ForceLag`)."""
 
-    def __init__(self, config: ActuatorConfig | None = None, integrator_step: float = 0.0):
+    def __init__(self, config: ActuatorConfig | None = None,
+                 timing: PlantTiming | float = 0.0):
         super().__init__()
         self.config = ActuatorConfig() if config is None else config
         self.config.validate()
         c = self.config
+        if not isinstance(timing, PlantTiming):
+            timing = PlantTiming(integrator_step=float(timing))
+        self.timing = timing
         builder = DiagramBuilder()
         self._gain = 1.0 + np.asarray(c.gain_errors, dtype=float)
         self._delays, self._lag = [], None
         stages = []
-        if c.latency_samples > 0:
-            # A stage sampling at t_k takes the command held before t_k's updates, the one
-            # of t_{k-1}: a hold is one sample of latency; DiscreteTimeDelay(n) holds
-            # n + 1 samples (its own sampling included).
+        # A hold sampling with the stages (their offset) takes the command held before
+        # their updates, the one of the previous sample: each hold is one sample of
+        # latency, and the plant's steps of [t_k, t_k+1) get the command of t_k-n.
+        for i in range(c.latency_samples):
             self._delays.append(builder.AddNamedSystem(
-                "latency", ZeroOrderHold(SAMPLE_PERIOD, 6) if c.latency_samples == 1 else
-                DiscreteTimeDelay(SAMPLE_PERIOD, c.latency_samples - 1, 6)))
-            stages += self._delays
+                f"latency{i}", ZeroOrderHold(SAMPLE_PERIOD, 6, timing.offset)))
+        stages += self._delays
         if np.any(c.gain_errors):
             stages.append(builder.AddNamedSystem("amplifier_gain", Gain(self._gain)))
         if c.time_constant > 0.0:
-            self._lag = builder.AddNamedSystem("force_lag",
-                                               ForceLag(c.time_constant, integrator_step))
+            self._lag = builder.AddNamedSystem("force_lag", force_lag(c.time_constant, timing))
             stages.append(self._lag)
         if not stages:
             stages.append(builder.AddNamedSystem("identity", PassThrough(6)))
@@ -111,12 +178,17 @@ class Actuators(Diagram):
         ``applied_force`` (6, N) and the lag outputs it (``context``: this diagram's)."""
         applied = np.asarray(applied_force, dtype=float)
         for delay in self._delays:
-            sub = self.GetMutableSubsystemContext(delay, context)
-            copies = sub.get_discrete_state_vector().size() // 6
-            sub.SetDiscreteState(np.tile(applied / self._gain, copies))
-        if self._lag is not None:
-            sub = self.GetMutableSubsystemContext(self._lag, context)
+            self.GetMutableSubsystemContext(delay, context).SetDiscreteState(
+                applied / self._gain)
+        if self._lag is None:
+            return
+        sub = self.GetMutableSubsystemContext(self._lag, context)
+        if isinstance(self._lag, ForceLag):
             self._lag.set_initial_output(sub, applied)
+        elif self.timing.plant_step > 0:
+            sub.SetDiscreteState(applied)
+        else:
+            sub.SetContinuousState(applied)
 
 
 class ForceLag(LeafSystem):

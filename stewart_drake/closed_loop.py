@@ -18,7 +18,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
-from .actuators import ActuatorConfig, Actuators
+from .actuators import ActuatorConfig, Actuators, timing_for_scenario
 from .commands import TaskSpaceCommand, trajectory
 from .controllers import make_controller
 from .errors import require
@@ -176,9 +176,8 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
         if controller.HasInputPort(port):
             builder.Connect(estimator.GetOutputPort(port), controller.GetInputPort(port))
     builder.Connect(command.GetOutputPort("reference"), controller.GetInputPort("reference"))
-    fixed_step = 0.0 if scenario.simulator.use_error_control else (
-        scenario.simulator.max_step_size)
-    actuators = add_actuators(builder, scenario.actuators, platform.force_input, fixed_step)
+    actuators = add_actuators(builder, scenario.actuators, platform.force_input,
+                              timing_for_scenario(scenario, live=meshcat is not None))
     supervisor, force_faults = add_force_path(
         builder, scenario, q0, command, readings, estimator, controller,
         actuators.GetInputPort("commanded_force"))
@@ -240,10 +239,10 @@ def add_force_path(builder, scenario: Scenario, q0, command, readings, estimator
     return supervisor, force_faults
 
 
-def add_actuators(builder, config: ActuatorConfig, plant_input, integrator_step: float = 0.0):
+def add_actuators(builder, config: ActuatorConfig, plant_input, timing=0.0):
     """:class:`.actuators.Actuators` -> the plant's actuation input. Returns the actuators
     (their ``commanded_force`` input is the force path's end; their ``applied_force`` is
-    what the plant receives)."""
-    actuators = builder.AddSystem(Actuators(config, integrator_step))
+    what the plant receives). ``timing``: :class:`.actuators.PlantTiming`."""
+    actuators = builder.AddSystem(Actuators(config, timing))
     builder.Connect(actuators.GetOutputPort("applied_force"), plant_input)
     return actuators

@@ -30,7 +30,11 @@ from .visualization import finish_recording, start_meshcat, start_recording
 
 #: The run is stopped as diverged past these tracking errors (m, rad) or on a NaN.
 DIVERGENCE_LIMITS = np.array([0.05, 0.05, 0.05, 0.35, 0.35, 0.35])
-PROGRESS_INTERVAL = 0.1  # s of simulated time between progress callbacks
+#: s of simulated time between progress callbacks: 30 samples, so that the chunks end on
+#: every fixed integrator grid that divides 3 ms (an AdvanceTo off the grid would cut a
+#: step short, which the force lag's explicit-Euler form, actuators.force_lag, is not
+#: exact for).
+PROGRESS_INTERVAL = 0.09
 MONITOR_PERIOD = 0.03  # s of simulated time between divergence checks
 
 
@@ -114,7 +118,7 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, progress=None,
 
     ``controller`` replaces the scenario's controller (see :func:`.build_closed_loop`).
 
-    ``progress(t, duration)`` is called every 0.1 s of simulated time. ``meshcat`` shows
+    ``progress(t, duration)`` is called every 0.09 s of simulated time. ``meshcat`` shows
     the run live; ``html_replay`` (default: ``scenario.logging.save_html_replay``) also
     records it and writes ``replay.html`` into ``out_dir``.
     """
@@ -144,9 +148,10 @@ def _run(scenario, out_dir, meshcat, progress, html_replay, controller) -> RunRe
     start = time.perf_counter()
     try:
         simulator.Initialize()
-        t = 0.0
+        t, chunks = 0.0, 0
         while t < scenario.duration:
-            t = min(scenario.duration, t + PROGRESS_INTERVAL)
+            chunks += 1
+            t = min(scenario.duration, chunks * PROGRESS_INTERVAL)
             advance_monitored(simulator, t, monitor)
             if progress is not None:
                 progress(t, scenario.duration)

@@ -5,12 +5,21 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Integrator, LinearSystem
 from scipy.integrate import quad
 
-from stewart_drake.actuators import ActuatorConfig, Actuators, ForceLag
+import stewart_drake.actuators as actuators_module
+from stewart_drake.actuators import (
+    ActuatorConfig,
+    Actuators,
+    ForceLag,
+    PlantTiming,
+    timing_for_scenario,
+)
 from stewart_drake.errors import ConfigurationError
+from stewart_drake.plant import DEFAULT_STEP, default_simulator_config
 from stewart_drake.runner import run_scenario
 from stewart_drake.sampled import SAMPLE_PERIOD
 from stewart_drake.scenarios import load_paper_scenario
@@ -148,3 +157,149 @@ def test_in_the_loop_one_sample_of_latency_delays_the_applied_force_by_3_ms():
 def test_in_the_loop_the_default_applies_the_command():
     logs = run_scenario(_four_axis(0.1)).logs
     np.testing.assert_array_equal(logs["applied_force"][1:], logs["force"][1:])
+
+
+# -- the lag as a C++ LinearSystem (issue 7 speed) ------------------------------------------
+def impulse_rig(tau: float, timing, ticks: int = 40) -> np.ndarray:
+    """HeldCommand -> lag -> an Integrator standing for the plant, on the default plant's
+    integrator (semi-explicit Euler, 0.3 ms): the impulse the plant received by each t_k."""
+    builder = DiagramBuilder()
+    source = builder.AddSystem(HeldCommand())
+    actuators = builder.AddSystem(Actuators(ActuatorConfig(time_constant=tau), timing))
+    impulse = builder.AddSystem(Integrator(6))
+    builder.Connect(source.get_output_port(0), actuators.GetInputPort("commanded_force"))
+    builder.Connect(actuators.GetOutputPort("applied_force"), impulse.get_input_port(0))
+    simulator = Simulator(builder.Build())
+    ApplySimulatorConfig(default_simulator_config(), simulator)
+    context = simulator.get_mutable_context()
+    actuators.set_initial_force(actuators.GetMyMutableContextFromRoot(context), command(0))
+    simulator.Initialize()
+    out = []
+    for k in range(1, ticks):
+        simulator.AdvanceTo(k * T)
+        out.append(impulse.GetMyContextFromRoot(context).get_continuous_state_vector()
+                   .CopyToVector())
+    return np.array(out)
+
+
+def exact_impulse(tau: float, ticks: int = 40) -> np.ndarray:
+    """Closed form: int_0^t_k y, y the first-order response to command(k) held on
+    [t_k, t_k+1) from y(0) = command(0)."""
+    y, total, out = command(0).copy(), np.zeros(6), []
+    for k in range(ticks - 1):
+        u = command(k)
+        total = total + u * T + (y - u) * tau * -math.expm1(-T / tau)
+        y = u + (y - u) * math.exp(-T / tau)
+        out.append(total.copy())
+    return np.array(out)
+
+
+EULER = PlantTiming(integrator_step=DEFAULT_STEP, euler_grid=True)
+
+
+@pytest.mark.parametrize("tau", [1e-5, 2e-4, 1e-3])
+def test_euler_form_lag_gives_the_plant_the_exact_impulse(tau):
+    """The C++ lag on the explicit-Euler grid: its force, held by the integrator over each
+    0.3 ms step, integrates to the exact impulse of the continuous lag (closed form), also
+    across the 3 ms ticks where the command changes."""
+    lag = Actuators(ActuatorConfig(time_constant=tau), EULER)._lag
+    assert isinstance(lag, LinearSystem) and lag.time_period() == 0.0
+    expected = exact_impulse(tau)
+    np.testing.assert_allclose(impulse_rig(tau, EULER), expected,
+                               rtol=1e-13, atol=1e-13 * np.abs(expected).max())
+
+
+def test_euler_form_lag_equals_the_python_force_lag():
+    tau = 2e-4
+    new, old = impulse_rig(tau, EULER), impulse_rig(tau, DEFAULT_STEP)
+    assert not isinstance(Actuators(ActuatorConfig(time_constant=tau), DEFAULT_STEP)._lag,
+                          LinearSystem)
+    np.testing.assert_allclose(new, old, rtol=1e-13, atol=1e-13 * np.abs(old).max())
+
+
+def test_a_discrete_lag_at_the_integrator_step_would_misorder_the_ticks():
+    """Why the continuous plant's lag has no events: a discrete system at period h = 0.3 ms
+    fires at n h, which differs from k 3 ms by an ulp for many k (then after the 3 ms
+    updates, reading the next command a step early)."""
+    h = DEFAULT_STEP
+    assert any((10 * k) * h != k * T for k in range(1, 20))
+
+
+def test_timing_picks_the_lag_the_plant_can_take():
+    scenario = _four_axis()
+    scenario.actuators.time_constant = 2e-4
+    timing = timing_for_scenario(scenario)
+    assert timing == PlantTiming(DEFAULT_STEP, True, 0.0, 0.0)
+    assert not timing_for_scenario(scenario, live=True).euler_grid  # Meshcat publishes
+    scenario.logging.period = 1e-3  # off the 0.3 ms grid
+    assert not timing_for_scenario(scenario).euler_grid
+    scenario.logging.period = 1.5e-3
+    scenario.simulator.integration_scheme = "runge_kutta2"
+    assert not timing_for_scenario(scenario).euler_grid
+    scenario.simulator.integration_scheme = "semi_explicit_euler"
+    scenario.simulator.use_error_control = True
+    assert timing_for_scenario(scenario).integrator_step == 0.0
+    assert isinstance(Actuators(scenario.actuators, timing_for_scenario(scenario))._lag,
+                      ForceLag)
+
+
+def test_in_the_loop_the_cpp_lag_equals_the_python_force_lag(monkeypatch):
+    """The four-axis run with a lag and gain errors, C++ lag vs the Python ForceLag."""
+    def scenario():
+        s = _four_axis(0.21)
+        s.actuators.time_constant = 2e-4
+        s.actuators.gain_errors = [0.02, -0.01, 0.0, 0.0, 0.03, 0.0]
+        return s
+
+    new = run_scenario(scenario())
+    assert isinstance(new.loop.actuators._lag, LinearSystem)
+    monkeypatch.setattr(actuators_module, "force_lag",
+                        lambda tau, timing: ForceLag(tau, timing.integrator_step))
+    old = run_scenario(scenario())
+    assert isinstance(old.loop.actuators._lag, ForceLag)
+    for name in ("applied_force", "pose"):
+        scale = np.abs(old.logs[name]).max()
+        np.testing.assert_allclose(new.logs[name], old.logs[name], rtol=0,
+                                   atol=1e-12 * scale)
+    assert np.abs(new.logs["applied_force"] - new.logs["force"]).max() > 1.0
+
+
+# -- the discrete (SAP) plant: the drives sample with the stages (sample_offset) -----------
+def _sap(duration=0.1, **actuators):
+    scenario = _four_axis(duration)
+    scenario.plant.closure, scenario.plant.discrete_time_step = "ball_constraint", 1e-3
+    scenario.simulator = default_simulator_config(scenario.plant)
+    scenario.logging.period = 1e-3  # every plant step: the force each step receives
+    for name, value in actuators.items():
+        setattr(scenario.actuators, name, value)
+    return scenario
+
+
+def test_sap_one_sample_of_latency_delays_every_plant_step_by_3_ms():
+    """The discrete plant steps at t_n and reads its input before t_n's updates; logged
+    every plant step, the applied force of each step is the command of 3 ms before (the
+    latency's hold samples with the stages, h/2 before the grid)."""
+    scenario = _sap(latency_samples=1)
+    result = run_scenario(scenario)
+    assert result.status == "completed", result.message
+    logs = result.logs
+    steps = round(T / scenario.plant.discrete_time_step)
+    np.testing.assert_array_equal(logs["applied_force"][steps:], logs["force"][:-steps])
+    assert np.abs(logs["applied_force"][steps:] - logs["force"][steps:]).max() > 1.0
+
+
+def test_sap_lag_is_the_exact_response_over_each_plant_step():
+    """The lag on the discrete plant: each step's force is the mean over the step of the
+    exact first-order response to the command held over it (closed form from the logged
+    command; the lag starts at zero, as the discrete plant's initialisation leaves it)."""
+    tau, h = 4e-4, 1e-3
+    result = run_scenario(_sap(time_constant=tau))
+    assert result.status == "completed", result.message
+    assert isinstance(result.loop.actuators._lag, LinearSystem)
+    u, applied = result.logs["force"], result.logs["applied_force"]
+    y, expected = np.zeros(6), []
+    for n in range(len(u)):
+        expected.append(u[n] + (y - u[n]) * tau / h * -math.expm1(-h / tau))
+        y = u[n] + (y - u[n]) * math.exp(-h / tau)
+    np.testing.assert_allclose(applied, expected, rtol=0, atol=1e-12 * np.abs(u).max())
+    assert np.abs(applied - u).max() > 1.0
