@@ -512,3 +512,168 @@ def digitise(value, noise, step, lo_code, hi_code, out):
             out[i] = min(max(float(round(v / step)), lo_code), hi_code) * step
         else:
             out[i] = v
+
+
+# -- the supervisor's detectors (supervisor.Supervisor._detect; speed7a's section) ---------
+#: Rows of the supervisor's per-leg thresholds (``legs`` argument), and the scalars
+#: (``limits``): supervisor.Supervisor builds both once.
+SUP_STATIC, SUP_FROZEN_FORCE, SUP_FOLLOW_FORCE, SUP_ENVELOPE, SUP_COULOMB, SUP_VISCOUS = \
+    range(6)
+(SUP_MAX_INVALID, SUP_LO, SUP_HI, SUP_JUMP, SUP_FROZEN_SAMPLES, SUP_CLOSURE,
+ SUP_MAX_FK, SUP_COAST_SAMPLES, SUP_SAT_SAMPLES, SUP_RESIDUAL_GAIN, SUP_FOLLOW_SAMPLES,
+ SUP_SIGN_VELOCITY, SUP_PLATE_MASS) = range(13)
+#: Offsets in the supervisor's state (``layout`` argument, supervisor._SLICES' starts).
+(SUPX_Z1, SUPX_Z2, SUPX_RUN, SUPX_INVALID, SUPX_FROZEN, SUPX_SAT, SUPX_RESIDUAL,
+ SUPX_FOLLOW, SUPX_F_PREV, SUPX_Q_HIST, SUPX_HIST_SIZE, SUPX_FKFAIL, SUPX_COAST) = range(13)
+
+
+@njit
+def _supervisor_encoder_leg(x, z, i, layout, limits, legs, trips):
+    """Leg ``i``'s encoder checks (codes 1-4) into ``trips[:, i]``, counters in ``x``."""
+    z1, z2, run = layout[SUPX_Z1], layout[SUPX_Z2], layout[SUPX_RUN]
+    inv, frz, fp = layout[SUPX_INVALID], layout[SUPX_FROZEN], layout[SUPX_F_PREV]
+    finite = math.isfinite(z[i])
+    x[inv + i] = 0.0 if finite else x[inv + i] + 1.0
+    trips[0, i] = x[inv + i] >= limits[SUP_MAX_INVALID]
+    trips[1, i] = finite and (z[i] < limits[SUP_LO] or z[i] > limits[SUP_HI])
+    second = abs(z[i] - 2.0 * x[z1 + i] + x[z2 + i])
+    trips[2, i] = finite and x[run + i] >= 2.0 and second > limits[SUP_JUMP]
+    pushing = abs(x[fp + i] - legs[SUP_STATIC, i]) > legs[SUP_FROZEN_FORCE, i]
+    same = finite and x[run + i] >= 1.0 and z[i] == x[z1 + i]
+    x[frz + i] = x[frz + i] + 1.0 if (same and pushing) else 0.0
+    trips[3, i] = x[frz + i] >= limits[SUP_FROZEN_SAMPLES]
+
+
+@njit
+def _supervisor_encoders(x, z, layout, limits, legs, trips):
+    """The encoder detectors (codes 1-4): counters updated in ``x``, each one's legs in
+    ``trips`` (4 x 6); then the readings' history. Returns the first code that trips."""
+    for i in range(6):
+        _supervisor_encoder_leg(x, z, i, layout, limits, legs, trips)
+    for code in range(4):
+        for i in range(6):
+            if trips[code, i]:
+                return code + 1
+    z1, z2, run = layout[SUPX_Z1], layout[SUPX_Z2], layout[SUPX_RUN]
+    for i in range(6):
+        if math.isfinite(z[i]):
+            x[z2 + i] = x[z1 + i]
+            x[z1 + i] = z[i]
+            x[run + i] = min(x[run + i] + 1.0, 2.0)
+        else:
+            x[run + i] = 0.0
+    return 0
+
+
+@njit
+def _supervisor_estimate(x, z, q_hat, fk, reference, layout, limits, legs, blamed):
+    """FK, coasting and the tracking envelope (codes 5-8); ``blamed`` set when one trips."""
+    all_finite = True
+    for i in range(6):
+        all_finite = all_finite and math.isfinite(z[i])
+        blamed[i] = True
+    converged = fk[0] > 0.5
+    fkfail, coast = layout[SUPX_FKFAIL], layout[SUPX_COAST]
+    x[fkfail] = 0.0 if (converged or not all_finite) else x[fkfail] + 1.0
+    x[coast] = 0.0 if converged else x[coast] + 1.0
+    if (not converged and all_finite and math.isfinite(fk[2])
+            and fk[2] > limits[SUP_CLOSURE]):
+        return 5
+    if x[fkfail] >= limits[SUP_MAX_FK]:
+        return 6
+    if x[coast] > limits[SUP_COAST_SAMPLES]:
+        for i in range(6):
+            blamed[i] = all_finite or not math.isfinite(z[i])
+        return 7
+    return _supervisor_envelope(q_hat, reference, legs)
+
+
+@njit
+def _supervisor_envelope(q_hat, reference, legs):
+    """Code 8 when ``|q_hat - q_d|`` leaves the tracking envelope on an axis."""
+    for i in range(6):
+        if abs(q_hat[i] - reference[i]) > legs[SUP_ENVELOPE, i]:
+            return 8
+    return 0
+
+
+@njit
+def supervisor_force_residual(f, q, qdot, qddot, limits, legs, leg_inertia, leg_gravity,
+                              inertia, a, b, out):
+    """supervisor.Supervisor.force_residual into ``out``; returns 1 when not finite (a
+    singular or NaN Jacobian), 0 otherwise."""
+    r, J = np.empty(6), np.empty((6, 6))
+    ik_residual_jacobian(q, np.zeros(6), a, b, r, J, True)
+    M0, C0, G0 = np.empty((6, 6)), np.empty((6, 6)), np.empty(6)
+    plate_terms(limits[SUP_PLATE_MASS], inertia, q, qdot, M0, C0, G0)
+    tau = np.empty(6)
+    for i in range(6):
+        s = G0[i] + leg_gravity[i]
+        for j in range(6):
+            s += (M0[i, j] + leg_inertia[i, j]) * qddot[j] + C0[i, j] * qdot[j]
+        tau[i] = s
+    legs_force = np.empty(6)
+    if solve6(J.T.copy(), tau, legs_force):
+        return 1
+    inv_v = 1.0 / limits[SUP_SIGN_VELOCITY]
+    for i in range(6):
+        v = 0.0
+        for j in range(6):
+            v += J[i, j] * qdot[j]
+        friction = -(legs[SUP_COULOMB, i] * math.tanh(v * inv_v) + legs[SUP_VISCOUS, i] * v)
+        out[i] = f[i] + friction - legs_force[i]
+        if not math.isfinite(out[i]):
+            return 1
+    return 0
+
+
+@njit
+def _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, layout, limits, legs, leg_inertia,
+                       leg_gravity, inertia, a, b, blamed):
+    """The averaged force residual and the cylinder-not-following detector (code 10)."""
+    res, fol, fp = layout[SUPX_RESIDUAL], layout[SUPX_FOLLOW], layout[SUPX_F_PREV]
+    raw = np.empty(6)
+    if supervisor_force_residual(x[fp:fp + 6], q_hat, qdot_hat, qddot_hat, limits, legs,
+                                 leg_inertia, leg_gravity, inertia, a, b, raw) == 0:
+        gain = limits[SUP_RESIDUAL_GAIN]
+        for i in range(6):
+            x[res + i] += gain * (raw[i] - x[res + i])
+    code = 0
+    for i in range(6):
+        x[fol + i] = x[fol + i] + 1.0 if abs(x[res + i]) > legs[SUP_FOLLOW_FORCE, i] else 0.0
+        blamed[i] = x[fol + i] >= limits[SUP_FOLLOW_SAMPLES]
+        if blamed[i]:
+            code = 10
+    return code
+
+
+@njit
+def supervisor_detect(x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated, layout,
+                      limits, legs, leg_inertia, leg_gravity, inertia, a, b, blamed):
+    """One NORMAL sample of the supervisor's detectors, in place on its state ``x``
+    (supervisor.Supervisor._detect, and the last good poses' history before it).
+    Returns the first fault code that trips (0: none) and sets ``blamed`` (6 bools)."""
+    hist, size = layout[SUPX_Q_HIST], layout[SUPX_HIST_SIZE]
+    if _max_abs(q_hat) < math.inf:
+        for i in range(size - 1, 5, -1):
+            x[hist + i] = x[hist + i - 6]
+        for i in range(6):
+            x[hist + i] = q_hat[i]
+    trips = np.zeros((4, 6), dtype=np.bool_)
+    code = _supervisor_encoders(x, z, layout, limits, legs, trips)
+    if code:
+        for i in range(6):
+            blamed[i] = trips[code - 1, i]
+        return code
+    code = _supervisor_estimate(x, z, q_hat, fk, reference, layout, limits, legs, blamed)
+    if code:
+        return code
+    sat = layout[SUPX_SAT]
+    for i in range(6):
+        x[sat + i] = x[sat + i] + 1.0 if saturated[i] > 0.5 else 0.0
+        blamed[i] = x[sat + i] > limits[SUP_SAT_SAMPLES]
+        code = 9 if blamed[i] else code
+    if code:
+        return code
+    return _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, layout, limits, legs,
+                              leg_inertia, leg_gravity, inertia, a, b, blamed)

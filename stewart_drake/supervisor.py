@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels
 from .errors import require
 from .gains import leg_gravity, leg_mass_matrix
 from .geometry import PlatformGeometry
@@ -290,6 +291,9 @@ class Supervisor(SampledSystem):
         self._plate = NominalPlateModel(geometry)
         self._sat_samples = max(1, int(round(config.max_saturation_time / period)))
         self._coast_samples = max(1, int(round(config.max_coast_time / period)))
+        self._kernel_args = self._kernel_arguments()
+        #: The running loop's detectors: the numba kernel (False: the numpy reference).
+        self.use_kernel = kernels.COMPILED
 
     def set_initial_pose(self, context, q0) -> None:
         x = self.get_state(context)
@@ -325,13 +329,29 @@ class Supervisor(SampledSystem):
 
     def _detect(self, x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated):
         """Update the detectors' counters in ``x`` (in place); return ``(code, blamed)``:
-        the first detector that trips (code 0: none) and the legs it blames (bool, 6)."""
-        cfg, lim, S = self.config, self.limits, _SLICES
+        the first detector that trips (code 0: none) and the legs it blames (bool, 6).
+        The numpy reference of :func:`.kernels.supervisor_detect` (which the running loop
+        uses, :meth:`_detect_compiled`)."""
         finite = np.isfinite(z)
+        code, blamed = self._encoder_trips(x, z, finite)
+        if not code:
+            code, blamed = self._estimate_trips(x, finite, q_hat, fk, reference)
+        if not code:
+            sat = np.where(saturated > 0.5, x[_SLICES["sat"]] + 1.0, 0.0)
+            x[_SLICES["sat"]] = sat
+            if np.any(sat > self._sat_samples):
+                code, blamed = fault_code("force_saturated"), sat > self._sat_samples
+        if not code:
+            code, blamed = self._follow_trips(x, q_hat, qdot_hat, qddot_hat)
+        return code, blamed
+
+    def _encoder_trips(self, x, z, finite):
+        """Codes 1-4 (counters in ``x``), then the readings' history for the jump and
+        frozen checks."""
+        cfg, lim, S = self.config, self.limits, _SLICES
         z1, z2 = x[S["z1"]], x[S["z2"]]
         run = x[S["finite_run"]]
         trips = []
-
         invalid = np.where(finite, 0.0, x[S["invalid"]] + 1.0)
         x[S["invalid"]] = invalid
         trips.append(invalid >= cfg.max_invalid_samples)
@@ -348,12 +368,14 @@ class Supervisor(SampledSystem):
         for i, name in enumerate(ENCODER_FAULTS):
             if trips[i].any():
                 return fault_code(name), trips[i]
-
-        # the readings' history, for the jump and frozen checks
         x[S["z2"]] = np.where(finite, z1, z2)
         x[S["z1"]] = np.where(finite, z, z1)
         x[S["finite_run"]] = np.where(finite, np.minimum(run + 1.0, 2.0), 0.0)
+        return 0, None
 
+    def _estimate_trips(self, x, finite, q_hat, fk, reference):
+        """Codes 5-8: FK, coasting, the tracking envelope."""
+        cfg = self.config
         all_legs = np.ones(6, dtype=bool)
         converged = fk[0] > 0.5
         x[_FKFAIL] = 0.0 if converged or not finite.all() else x[_FKFAIL] + 1.0
@@ -367,21 +389,50 @@ class Supervisor(SampledSystem):
             return fault_code("estimator_coasting"), ~finite if not finite.all() else all_legs
         if np.any(np.abs(q_hat - reference[0:6]) > self._envelope):
             return fault_code("tracking_envelope"), all_legs
+        return 0, None
 
-        sat = np.where(saturated > 0.5, x[S["sat"]] + 1.0, 0.0)
-        x[S["sat"]] = sat
-        if np.any(sat > self._sat_samples):
-            return fault_code("force_saturated"), sat > self._sat_samples
-
+    def _follow_trips(self, x, q_hat, qdot_hat, qddot_hat):
+        """Code 10 on the averaged residual."""
         residual = self._update_residual(x, q_hat, qdot_hat, qddot_hat)
         # persistent: an encoder glitch also moves the residual (through qddot_hat) for a
         # few samples, and is the encoder detectors' to name
+        S = _SLICES
         follow = np.where(np.abs(residual) > self._follow_force, x[S["follow"]] + 1.0, 0.0)
         x[S["follow"]] = follow
         stuck = follow >= self._follow_samples
         if stuck.any():
             return fault_code("cylinder_not_following"), stuck
         return 0, None
+
+    def _kernel_arguments(self) -> tuple:
+        """:func:`.kernels.supervisor_detect`'s constant arguments, built once: the
+        state layout, the scalar and the per-leg thresholds, the nominal model's terms."""
+        cfg, lim, S = self.config, self.limits, _SLICES
+        layout = np.array([S["z1"].start, S["z2"].start, S["finite_run"].start,
+                           S["invalid"].start, S["frozen"].start, S["sat"].start,
+                           S["residual"].start, S["follow"].start, S["f_prev"].start,
+                           S["q_hist"].start, 6 * PRIOR_DELAY, _FKFAIL, _COAST],
+                          dtype=np.int64)
+        limits = np.array([cfg.max_invalid_samples, self._lo, self._hi, lim.jump_limit,
+                           cfg.frozen_samples, cfg.closure_residual, cfg.max_fk_failures,
+                           self._coast_samples, self._sat_samples, self._residual_gain,
+                           self._follow_samples, lim.sign_velocity, self._plate.mass],
+                          dtype=float)
+        legs = np.array([lim.static_force, self._frozen_force, self._follow_force,
+                         self._envelope, lim.coulomb, lim.viscous], dtype=float)
+        g = self.geometry
+        return (layout, limits, legs, np.ascontiguousarray(lim.leg_inertia, dtype=float),
+                np.asarray(lim.leg_gravity, dtype=float).copy(),
+                np.ascontiguousarray(self._plate.inertia, dtype=float),
+                np.ascontiguousarray(g.base_points, dtype=float),
+                np.ascontiguousarray(g.top_points, dtype=float))
+
+    def _detect_compiled(self, x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated):
+        """:meth:`_detect` (and the poses' history before it) by the numba kernel."""
+        blamed = np.zeros(6, dtype=np.bool_)
+        code = kernels.supervisor_detect(x, z, q_hat, qdot_hat, qddot_hat, fk, reference,
+                                         saturated, *self._kernel_args, blamed)
+        return code, blamed
 
     # -- the stop -----------------------------------------------------------------------
     def _fit_pose(self, q, z, good, prior=None):
@@ -476,33 +527,38 @@ class Supervisor(SampledSystem):
 
     # -- SampledSystem ------------------------------------------------------------------
     def _step(self, context, x):
+        # x: a fresh copy of the committed state (SampledSystem), updated in place
         p = self._ports
-        z = np.array(p["measured_lengths"].Eval(context), dtype=float)
-        command = np.array(p["force"].Eval(context), dtype=float)
+        z = p["measured_lengths"].Eval(context)
+        command = p["force"].Eval(context)
         t = x[_K] * self.period
-        x = x.copy()
         x[_K] += 1.0
         if not self.config.enabled:
             force = command
         else:
             if x[_MODE] == NORMAL:
                 q_hat = p["q_hat"].Eval(context)
-                if np.isfinite(q_hat).all():
-                    hist = _SLICES["q_hist"]
-                    x[hist] = np.concatenate((q_hat, x[hist][:-6]))
-                code, blamed = self._detect(x, z, q_hat, p["qdot_hat"].Eval(context),
-                                            p["qddot_hat"].Eval(context),
-                                            p["fk_status"].Eval(context),
-                                            p["reference"].Eval(context),
-                                            p["saturated"].Eval(context))
+                inputs = (x, z, q_hat, p["qdot_hat"].Eval(context),
+                          p["qddot_hat"].Eval(context), p["fk_status"].Eval(context),
+                          p["reference"].Eval(context), p["saturated"].Eval(context))
+                if self.use_kernel:
+                    code, blamed = self._detect_compiled(*inputs)
+                else:
+                    if np.isfinite(q_hat).all():
+                        hist = _SLICES["q_hist"]
+                        x[hist] = np.concatenate((q_hat, x[hist][:-6]))
+                    code, blamed = self._detect(*inputs)
                 if code:
                     self._start_stop(x, z, q_hat, code, blamed, t)
             force = command if x[_MODE] == NORMAL else self._stop_force(x, z, t)
         if not np.isfinite(force).all():  # never send NaN: hold the last force
             force = x[_SLICES["f_prev"]].copy()
         x[_SLICES["f_prev"]] = force
-        status = np.array([x[_MODE], x[_CODE], x[_LEG], x[_TFAULT]])
-        return x, np.concatenate((force, status, x[_SLICES["residual"]]))
+        y = np.empty(16)
+        y[:6] = force
+        y[6:10] = (x[_MODE], x[_CODE], x[_LEG], x[_TFAULT])
+        y[10:] = x[_SLICES["residual"]]
+        return x, y
 
 
 def describe_status(status) -> dict:

@@ -19,7 +19,6 @@ KNOWN = {
     # landed with issues 8 and 9 at the same merge: to be split
     "faults.FaultConfig.validate": 25,
     "study.report.markdown": 25,
-    "supervisor.Supervisor._detect": 16,
     # issue 7's numba kernels: flat compiled loops (inlined on purpose, for speed)
     "kernels.forward_kinematics": 22,
     "kernels.task_space_step": 27,
