@@ -522,6 +522,9 @@ SUP_STATIC, SUP_FROZEN_FORCE, SUP_FOLLOW_FORCE, SUP_ENVELOPE, SUP_COULOMB, SUP_V
 (SUP_MAX_INVALID, SUP_LO, SUP_HI, SUP_JUMP, SUP_FROZEN_SAMPLES, SUP_CLOSURE,
  SUP_MAX_FK, SUP_COAST_SAMPLES, SUP_SAT_SAMPLES, SUP_RESIDUAL_GAIN, SUP_FOLLOW_SAMPLES,
  SUP_SIGN_VELOCITY, SUP_PLATE_MASS) = range(13)
+#: The nominal model's terms (``model`` argument): the legs' task-space inertia (6x6) and
+#: weight (6) at home, the plate's inertia (3x3), the base and top points (6x3 each).
+SUP_MODEL_SIZE = 36 + 6 + 9 + 18 + 18
 #: Offsets in the supervisor's state (``layout`` argument, supervisor._SLICES' starts).
 (SUPX_Z1, SUPX_Z2, SUPX_RUN, SUPX_INVALID, SUPX_FROZEN, SUPX_SAT, SUPX_RESIDUAL,
  SUPX_FOLLOW, SUPX_F_PREV, SUPX_Q_HIST, SUPX_HIST_SIZE, SUPX_FKFAIL, SUPX_COAST) = range(13)
@@ -598,10 +601,12 @@ def _supervisor_envelope(q_hat, reference, legs):
 
 
 @njit
-def supervisor_force_residual(f, q, qdot, qddot, limits, legs, leg_inertia, leg_gravity,
-                              inertia, a, b, out):
+def supervisor_force_residual(f, q, qdot, qddot, limits, legs, model, out):
     """supervisor.Supervisor.force_residual into ``out``; returns 1 when not finite (a
     singular or NaN Jacobian), 0 otherwise."""
+    leg_inertia, leg_gravity = model[0:36].reshape((6, 6)), model[36:42]
+    inertia = model[42:51].reshape((3, 3))
+    a, b = model[51:69].reshape((6, 3)), model[69:87].reshape((6, 3))
     r, J = np.empty(6), np.empty((6, 6))
     ik_residual_jacobian(q, np.zeros(6), a, b, r, J, True)
     M0, C0, G0 = np.empty((6, 6)), np.empty((6, 6)), np.empty(6)
@@ -628,13 +633,12 @@ def supervisor_force_residual(f, q, qdot, qddot, limits, legs, leg_inertia, leg_
 
 
 @njit
-def _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, layout, limits, legs, leg_inertia,
-                       leg_gravity, inertia, a, b, blamed):
+def _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, layout, limits, legs, model, blamed):
     """The averaged force residual and the cylinder-not-following detector (code 10)."""
     res, fol, fp = layout[SUPX_RESIDUAL], layout[SUPX_FOLLOW], layout[SUPX_F_PREV]
     raw = np.empty(6)
     if supervisor_force_residual(x[fp:fp + 6], q_hat, qdot_hat, qddot_hat, limits, legs,
-                                 leg_inertia, leg_gravity, inertia, a, b, raw) == 0:
+                                 model, raw) == 0:
         gain = limits[SUP_RESIDUAL_GAIN]
         for i in range(6):
             x[res + i] += gain * (raw[i] - x[res + i])
@@ -649,7 +653,7 @@ def _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, layout, limits, legs, leg_
 
 @njit
 def supervisor_detect(x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated, layout,
-                      limits, legs, leg_inertia, leg_gravity, inertia, a, b, blamed):
+                      limits, legs, model, blamed):
     """One NORMAL sample of the supervisor's detectors, in place on its state ``x``
     (supervisor.Supervisor._detect, and the last good poses' history before it).
     Returns the first fault code that trips (0: none) and sets ``blamed`` (6 bools)."""
@@ -675,5 +679,5 @@ def supervisor_detect(x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated
         code = 9 if blamed[i] else code
     if code:
         return code
-    return _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, layout, limits, legs,
-                              leg_inertia, leg_gravity, inertia, a, b, blamed)
+    return _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, layout, limits, legs, model,
+                              blamed)

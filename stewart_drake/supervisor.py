@@ -406,7 +406,8 @@ class Supervisor(SampledSystem):
 
     def _kernel_arguments(self) -> tuple:
         """:func:`.kernels.supervisor_detect`'s constant arguments, built once: the
-        state layout, the scalar and the per-leg thresholds, the nominal model's terms."""
+        state layout, the scalar and the per-leg thresholds, the nominal model's terms
+        (packed as kernels.SUP_MODEL_SIZE says)."""
         cfg, lim, S = self.config, self.limits, _SLICES
         layout = np.array([S["z1"].start, S["z2"].start, S["finite_run"].start,
                            S["invalid"].start, S["frozen"].start, S["sat"].start,
@@ -421,11 +422,11 @@ class Supervisor(SampledSystem):
         legs = np.array([lim.static_force, self._frozen_force, self._follow_force,
                          self._envelope, lim.coulomb, lim.viscous], dtype=float)
         g = self.geometry
-        return (layout, limits, legs, np.ascontiguousarray(lim.leg_inertia, dtype=float),
-                np.asarray(lim.leg_gravity, dtype=float).copy(),
-                np.ascontiguousarray(self._plate.inertia, dtype=float),
-                np.ascontiguousarray(g.base_points, dtype=float),
-                np.ascontiguousarray(g.top_points, dtype=float))
+        model = np.concatenate([np.ravel(m) for m in (
+            lim.leg_inertia, lim.leg_gravity, self._plate.inertia, g.base_points,
+            g.top_points)]).astype(float)
+        assert model.size == kernels.SUP_MODEL_SIZE
+        return layout, limits, legs, model
 
     def _detect_compiled(self, x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated):
         """:meth:`_detect` (and the poses' history before it) by the numba kernel."""
