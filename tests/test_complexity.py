@@ -19,7 +19,6 @@ KNOWN = {
     # landed with issues 8 and 9 at the same merge: to be split
     "faults.FaultConfig.validate": 25,
     "study.report.markdown": 25,
-    "supervisor.Supervisor._detect": 16,
 }
 
 
