@@ -40,6 +40,47 @@ MAGNITUDE_RANGE = {
     "force_scale": (-2.0, 2.0, "(factor)"),
     "delay": (1, 100, "samples"),
 }
+#: Kinds whose magnitude is a whole number of samples.
+WHOLE_MAGNITUDE = ("delay",)
+#: The magnitude that would be no fault (refused), per kind; 0 where not listed.
+NO_FAULT_MAGNITUDE = {"force_scale": 1}
+
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float))
+
+
+def _legs(legs) -> bool:
+    return (isinstance(legs, list) and 1 <= len(legs) <= 6
+            and all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i <= 5
+                    for i in legs) and len(set(legs)) == len(legs))
+
+
+#: The checks of a fault's fields other than ``magnitude``, in order: name -> (check, allowed).
+FIELD_RULES = {
+    "kind": (lambda v: v in KINDS, f"one of {', '.join(KINDS)}"),
+    "start": (lambda v: _number(v) and math.isfinite(v) and v >= 0, ">= 0 s, finite"),
+    "duration": (lambda v: _number(v) and not math.isnan(v) and v > 0,
+                 "> 0 s (.inf: permanent)"),
+    "legs": (_legs, "1 to 6 distinct leg numbers in 0-5"),
+    "seed": (lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+             "an integer >= 0"),
+}
+
+
+def magnitude_rule(kind: str):
+    """``(check, allowed)`` for the (finite) magnitude of a ``kind`` fault, from
+    :data:`MAGNITUDE_RANGE`, :data:`WHOLE_MAGNITUDE` and :data:`NO_FAULT_MAGNITUDE`."""
+    allowed = MAGNITUDE_RANGE[kind]
+    if allowed is None:
+        return (lambda m: m == 0), f"0 (a {kind} fault has no magnitude)"
+    lo, hi, unit = allowed
+    if kind in WHOLE_MAGNITUDE:
+        return ((lambda m: float(m).is_integer() and lo <= m <= hi),
+                f"an integer in [{lo}, {hi}] {unit}")
+    none = NO_FAULT_MAGNITUDE.get(kind, 0)
+    return ((lambda m: lo <= m <= hi and m != none),
+            f"[{lo:g}, {hi:g}] {unit}, and not {none} (no fault)")
 #: Rows of the seeded noise table of ``noise`` faults (repeats after 196 s at 3 ms).
 NOISE_ROWS = 2**16
 
@@ -56,34 +97,13 @@ class FaultConfig:
     seed: int = 0  # noise faults
 
     def validate(self, prefix: str = "faults[0]") -> None:
-        require(self.kind in KINDS, f"{prefix}.kind", self.kind, f"one of {', '.join(KINDS)}")
-        require(isinstance(self.start, (int, float)) and math.isfinite(self.start)
-                and self.start >= 0, f"{prefix}.start", self.start, ">= 0 s, finite")
-        require(isinstance(self.duration, (int, float)) and not math.isnan(self.duration)
-                and self.duration > 0, f"{prefix}.duration", self.duration,
-                "> 0 s (.inf: permanent)")
-        require(isinstance(self.legs, list) and 1 <= len(self.legs) <= 6
-                and all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i <= 5
-                        for i in self.legs) and len(set(self.legs)) == len(self.legs),
-                f"{prefix}.legs", self.legs, "1 to 6 distinct leg numbers in 0-5")
-        require(isinstance(self.seed, int) and not isinstance(self.seed, bool)
-                and self.seed >= 0, f"{prefix}.seed", self.seed, "an integer >= 0")
-        allowed = MAGNITUDE_RANGE[self.kind]
+        for name, (check, allowed) in FIELD_RULES.items():
+            value = getattr(self, name)
+            require(check(value), f"{prefix}.{name}", value, allowed)
+        check, allowed = magnitude_rule(self.kind)
         m = self.magnitude
-        finite = isinstance(m, (int, float)) and math.isfinite(m)
-        if allowed is None:
-            require(finite and m == 0, f"{prefix}.magnitude", m,
-                    f"0 (a {self.kind} fault has no magnitude)")
-            return
-        lo, hi, unit = allowed
-        if self.kind == "delay":
-            require(finite and float(m).is_integer() and lo <= m <= hi,
-                    f"{prefix}.magnitude", m, f"an integer in [{lo}, {hi}] {unit}")
-        else:
-            require(finite and lo <= m <= hi and m != 0 if self.kind != "force_scale"
-                    else finite and lo <= m <= hi and m != 1, f"{prefix}.magnitude", m,
-                    f"[{lo:g}, {hi:g}] {unit}, and not "
-                    f"{'1' if self.kind == 'force_scale' else '0'} (no fault)")
+        require(isinstance(m, (int, float)) and math.isfinite(m) and check(m),
+                f"{prefix}.magnitude", m, allowed)
 
     @property
     def end(self) -> float:
@@ -117,6 +137,13 @@ class _FaultStage(SampledSystem):
     def sample_time(self, x) -> float:
         return float(x[0]) * self.period
 
+    def _sample(self, context, x):
+        """``(input, k, t_k, the faults active at t_k)`` of the sample counter in ``x``."""
+        u = np.array(self._input.Eval(context), dtype=float)
+        k = int(x[0])
+        t = k * self.period
+        return u, k, t, [fault for fault in self.faults if fault.active(t)]
+
 
 class EncoderFaults(_FaultStage):
     """Input ``lengths`` (6, the encoder readings); output ``faulty_lengths`` (6).
@@ -137,13 +164,9 @@ class EncoderFaults(_FaultStage):
         self.set_state(context, x)
 
     def _step(self, context, x):
-        z = np.array(self._input.Eval(context), dtype=float)
-        k = int(x[0])
-        t = k * self.period
+        z, k, t, active = self._sample(context, x)
         y = z.copy()
-        for fault in self.faults:
-            if not fault.active(t):
-                continue
+        for fault in active:
             legs = fault.legs
             if fault.kind == "dropout":
                 y[legs] = math.nan
@@ -171,14 +194,10 @@ class ForceFaults(_FaultStage):
         self.depth = depth
 
     def _step(self, context, x):
-        f = np.array(self._input.Eval(context), dtype=float)
-        k = int(x[0])
-        t = k * self.period
+        f, k, _, active = self._sample(context, x)
         history = x[1:].reshape(self.depth, 6)  # history[j]: the force of j + 1 samples ago
         y = f.copy()
-        for fault in self.faults:
-            if not fault.active(t):
-                continue
+        for fault in active:
             legs = fault.legs
             if fault.kind == "force_cut":
                 y[legs] = 0.0

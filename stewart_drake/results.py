@@ -124,6 +124,34 @@ def is_interrupted(folder) -> bool:
     return False
 
 
+def _runs_entries(runs: Path) -> list[str]:
+    """The foreign entries under a job's ``runs/`` folder (each child a run's folder)."""
+    foreign = []
+    for child in sorted(runs.iterdir()):
+        if not child.is_symlink() and _TEMPORARY.match(child.name):
+            continue
+        inner = foreign_entries(child) if child.is_dir() else [""]
+        if child.is_dir() and not any(child.iterdir()):
+            inner = []
+        foreign += [f"{RUNS}/{child.name}" + (f"/{e}" if e else "") for e in inner]
+    return foreign
+
+
+def _foreign_entry(p: Path, known: set, job: dict | None) -> list[str]:
+    """The foreign entries that one entry ``p`` of a results folder stands for."""
+    if p.is_symlink() or not (p.is_dir() or p.is_file()):
+        return [p.name]
+    if p.is_dir() and p.name == PREVIOUS:
+        return [f"{PREVIOUS}/{e}" for e in foreign_entries(p)]
+    if p.is_dir() and p.name == RUNS and job is not None:
+        return _runs_entries(p)
+    if p.is_dir():
+        return [p.name + "/"]
+    ours = (p.name in known or _TEMPORARY.match(p.name)
+            or (job is not None and FIGURE_NAME.match(p.name)))
+    return [] if ours else [p.name]
+
+
 def foreign_entries(folder) -> list[str]:
     """The entries under ``folder`` (relative paths) that no run wrote; [] for a missing or
     empty folder or a results folder holding only what runs write."""
@@ -139,26 +167,7 @@ def foreign_entries(folder) -> list[str]:
         return [p.name + ("/" if p.is_dir() else "") for p in entries]
     known = set((run or {}).get("files", ())) | set((job or {}).get("files", ()))
     known |= RUN_FILES if run is not None else REPORT_FILES
-    foreign = []
-    for p in entries:
-        if p.is_symlink() or not (p.is_dir() or p.is_file()):
-            foreign.append(p.name)
-        elif p.is_dir() and p.name == PREVIOUS:
-            foreign += [f"{PREVIOUS}/{e}" for e in foreign_entries(p)]
-        elif p.is_dir() and p.name == RUNS and job is not None:
-            for child in sorted(p.iterdir()):
-                if not child.is_symlink() and _TEMPORARY.match(child.name):
-                    continue
-                inner = foreign_entries(child) if child.is_dir() else [""]
-                if child.is_dir() and not any(child.iterdir()):
-                    inner = []
-                foreign += [f"{RUNS}/{child.name}" + (f"/{e}" if e else "") for e in inner]
-        elif p.is_dir():
-            foreign.append(p.name + "/")
-        elif not (p.name in known or _TEMPORARY.match(p.name)
-                  or (job is not None and FIGURE_NAME.match(p.name))):
-            foreign.append(p.name)
-    return foreign
+    return [e for p in entries for e in _foreign_entry(p, known, job)]
 
 
 def check_results_folder(out_dir, option: str = "--out") -> Path:
