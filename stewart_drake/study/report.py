@@ -422,24 +422,30 @@ def _pct(f: dict) -> str:
            f"{f['samples']})"
 
 
-def markdown(report: dict) -> str:
-    lines = [f"# Study `{report['name']}`", "",
-             f"Base scenario `{report['base']}`, {report['samples']} samples x "
-             f"{len(report['controllers'])} controllers = {report['runs']} runs, seed "
-             f"{report['seed']} (fingerprint `{report['fingerprint']}`). Each sample's plant "
-             "is drawn once and run under every controller (paired)."
-             + (f" The store holds {report['runs_in_store']} runs; only the samples run "
-                "under every controller are reported." if report["runs_in_store"]
-                != report["runs"] else ""), "",
-             "## Run status", "", "| controller | " + " | ".join(
-                 sorted({s for v in report["statuses"].values() for s in v})) + " |",
-             "| --- |" + " ---: |" * len({s for v in report["statuses"].values() for s in v})]
+def _md_header(report: dict) -> list[str]:
+    return [f"# Study `{report['name']}`", "",
+            f"Base scenario `{report['base']}`, {report['samples']} samples x "
+            f"{len(report['controllers'])} controllers = {report['runs']} runs, seed "
+            f"{report['seed']} (fingerprint `{report['fingerprint']}`). Each sample's plant "
+            "is drawn once and run under every controller (paired)."
+            + (f" The store holds {report['runs_in_store']} runs; only the samples run "
+               "under every controller are reported." if report["runs_in_store"]
+               != report["runs"] else ""), ""]
+
+
+def _md_statuses(report: dict) -> list[str]:
     names = sorted({s for v in report["statuses"].values() for s in v})
+    lines = ["## Run status", "", "| controller | " + " | ".join(names) + " |",
+             "| --- |" + " ---: |" * len(names)]
     for c in report["controllers"]:
         lines.append(f"| {c} | " + " | ".join(str(report["statuses"].get(c, {}).get(s, 0))
                                                for s in names) + " |")
-    lines += ["", "## Errors per controller (p50 / p90 / p99 / max; a run that did not "
-              "complete counts as infinite)", ""]
+    return lines
+
+
+def _md_distributions(report: dict) -> list[str]:
+    lines = ["", "## Errors per controller (p50 / p90 / p99 / max; a run that did not "
+             "complete counts as infinite)", ""]
     lines.append("| controller | metric | p50 | p90 | p99 | max |")
     lines.append("| --- | --- | ---: | ---: | ---: | ---: |")
     for c in report["controllers"]:
@@ -447,25 +453,31 @@ def markdown(report: dict) -> str:
             q = report["distributions"][c][m]
             lines.append(f"| {c} | {label} ({unit}) | " + " | ".join(
                 f"{q[k]:.4g}" for k in ("p50", "p90", "p99", "max")) + " |")
-    lines += ["", "![distributions](distributions_box.png)", "",
-              "![ECDF](distributions_ecdf.png)", ""]
-    if report["verdict"]:
-        lines += ["## The paper's claim, paired per sample", "",
-                  "Fraction of samples in which the ranking holds, with a Wilson 95 % "
-                  "interval:", "", "| metric | " + " | ".join(
-                      [next(iter(report["verdict"].values()))["order"]]
-                      + list(next(iter(report["verdict"].values()))["pairs"])) + " |",
-                  "| --- |" + " ---: |" * (1 + len(next(iter(
-                      report["verdict"].values()))["pairs"]))]
-        for m, v in report["verdict"].items():
-            lines.append(f"| {METRICS[m][0]} | {_pct(v)} | " + " | ".join(
-                _pct(p) for p in v["pairs"].values()) + " |")
-        lines += ["", "![paired](paired.png)", ""]
-    lines += ["## Sensitivity (Spearman's rank correlation, the strongest five)", "",
-              "`margin B/A` is log(B's error / A's) per sample: a positive rho means the "
-              "parameter widens A's lead. `[mean]`, `[rms]`: over an uncertain list's "
-              "elements. Bold: Bonferroni-adjusted p < 0.05 (not chance among the "
-              "parameters tried).", ""]
+    return lines + ["", "![distributions](distributions_box.png)", "",
+                    "![ECDF](distributions_ecdf.png)", ""]
+
+
+def _md_verdict(report: dict) -> list[str]:
+    if not report["verdict"]:
+        return []
+    first = next(iter(report["verdict"].values()))
+    lines = ["## The paper's claim, paired per sample", "",
+             "Fraction of samples in which the ranking holds, with a Wilson 95 % "
+             "interval:", "", "| metric | " + " | ".join(
+                 [first["order"]] + list(first["pairs"])) + " |",
+             "| --- |" + " ---: |" * (1 + len(first["pairs"]))]
+    for m, v in report["verdict"].items():
+        lines.append(f"| {METRICS[m][0]} | {_pct(v)} | " + " | ".join(
+            _pct(p) for p in v["pairs"].values()) + " |")
+    return lines + ["", "![paired](paired.png)", ""]
+
+
+def _md_sensitivity(report: dict) -> list[str]:
+    lines = ["## Sensitivity (Spearman's rank correlation, the strongest five)", "",
+             "`margin B/A` is log(B's error / A's) per sample: a positive rho means the "
+             "parameter widens A's lead. `[mean]`, `[rms]`: over an uncertain list's "
+             "elements. Bold: Bonferroni-adjusted p < 0.05 (not chance among the "
+             "parameters tried).", ""]
     for m, targets in report["sensitivity"].items():
         lines += [f"**{METRICS[m][0]}**", "", "| target | parameters (rho) |", "| --- | --- |"]
         for target, ranked in targets.items():
@@ -473,7 +485,11 @@ def markdown(report: dict) -> str:
                 (f"**`{n}` {r:+.2f}**" if p < 0.05 else f"`{n}` {r:+.2f}")
                 for n, r, p in ranked[:5]) + " |")
         lines += ["", f"![sensitivity](sensitivity_{m}.png)", ""]
-    lines += ["## Worst samples (by max translation error)", ""]
+    return lines
+
+
+def _md_worst(report: dict) -> list[str]:
+    lines = ["## Worst samples (by max translation error)", ""]
     for c, worst in report["worst"].items():
         lines.append(f"**{c}**: " + ", ".join(
             f"sample {w['sample']} ({w['max_translation_mm']:.3g} mm, "
@@ -483,4 +499,13 @@ def markdown(report: dict) -> str:
         c, worst = next((c, w) for c, w in report["worst"].items() if w)
         lines += ["Rerun one as a single simulation (the first command writes its scenario "
                   "file):", "", "```bash", *worst[0]["commands"], "```", ""]
-    return "\n".join(lines)
+    return lines
+
+
+#: The sections of ``report.md``, in order.
+MARKDOWN_SECTIONS = (_md_header, _md_statuses, _md_distributions, _md_verdict,
+                     _md_sensitivity, _md_worst)
+
+
+def markdown(report: dict) -> str:
+    return "\n".join(line for section in MARKDOWN_SECTIONS for line in section(report))
