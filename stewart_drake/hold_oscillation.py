@@ -183,44 +183,64 @@ def analyse_hold(geometry: PlatformGeometry | None = None, plant_config=None,
     sigma0 = fr.bristle_stiffness * np.eye(6) if dry else np.zeros((6, 6))
     sigma1 = fr.bristle_damping * np.eye(6) if dry else np.zeros((6, 6))
 
-    def mode(K, C):
-        return critical_mode(hold_loop_matrix(M, K, C, pid, A, tracker, period)[0], period)
+    def loop(K, C):  # (closed-loop matrix, force map) at leg spring K and damping C
+        return hold_loop_matrix(M, K, C, pid, A, tracker, period)
 
-    stuck, faded, sliding = mode(sigma0, sigma1 + b), mode(sigma0, b), mode(0 * b, b)
+    stuck, faded, sliding = (critical_mode(loop(K, C)[0], period)
+                             for K, C in ((sigma0, sigma1 + b), (sigma0, b), (0 * b, b)))
     grid = np.geomspace(2e-6, 5e-3, 48) if amplitudes is None else np.asarray(amplitudes)
-    limit = force = None
-    limit_f = None
+    limit = force = limit_f = None
     radius = np.full(len(grid), np.nan)
     if dry:
-        shape = np.abs(faded.vector[:6])
-        shape /= shape.max()
-        freq = faded.frequency_hz
-        for _ in range(4):  # shape and frequency of the balance, to a fixed point
-            k_eq, c_eq = lugre_describing_function(fr, grid[:, None] * shape[None, :], freq)
-            modes = [mode(np.diag(k), b + np.diag(c)) for k, c in zip(k_eq, c_eq)]
-            radius = np.array([m.radius for m in modes])
-            peak = int(np.argmax(radius))
-            down = [i for i in range(peak, len(grid) - 1)
-                    if radius[i] >= 1.0 > radius[i + 1]]
-            if radius[peak] < 1.0 or not down:
-                limit = None
-                break
-            i = down[0]
-            s = grid[i] * (grid[i + 1] / grid[i]) ** ((radius[i] - 1.0)
-                                                    / (radius[i] - radius[i + 1]))
-            k1, c1 = lugre_describing_function(fr, s * shape, freq)
-            m1 = mode(np.diag(k1), b + np.diag(c1))
-            new_shape = np.abs(m1.vector[:6])
-            new_shape /= new_shape.max()
-            limit, limit_f = s * shape, m1.frequency_hz
-            _, U = hold_loop_matrix(M, np.diag(k1), b + np.diag(c1), pid, A, tracker, period)
-            v = m1.vector / np.max(np.abs(m1.vector[:6]))
-            force = np.abs(U @ v) * s
-            if np.max(np.abs(new_shape - shape)) < 1e-3 and abs(m1.frequency_hz - freq) < 0.05:
-                break
-            shape, freq = new_shape, m1.frequency_hz
+        limit, limit_f, force, radius = _harmonic_balance(fr, loop, b, period, grid, faded)
     return HoldAnalysis(np.linalg.eigvalsh(M), stuck, faded, sliding, limit, limit_f, force,
                         (grid, radius))
+
+
+def _crossing(grid: np.ndarray, radius: np.ndarray) -> float | None:
+    """The scale, past the radius' peak, at which it first falls through 1 (interpolated
+    in log scale); None if it never reaches 1."""
+    peak = int(np.argmax(radius))
+    down = [i for i in range(peak, len(grid) - 1) if radius[i] >= 1.0 > radius[i + 1]]
+    if radius[peak] < 1.0 or not down:
+        return None
+    i = down[0]
+    return grid[i] * (grid[i + 1] / grid[i]) ** ((radius[i] - 1.0) / (radius[i] - radius[i + 1]))
+
+
+def _harmonic_balance(fr, loop, b, period: float, grid: np.ndarray, faded: DiscreteMode):
+    """The limit cycle of the hold loop ``loop(K, C)`` with the LuGre describing function
+    (``fr``) at the mode's shape and frequency, iterated from the ``faded`` mode to a fixed
+    point: ``(amplitude per leg, frequency (Hz), force amplitude per cylinder, radius over
+    grid)``; the amplitude is None where the radius never falls through 1."""
+    def mode(K, C):
+        return critical_mode(loop(K, C)[0], period)
+
+    limit = force = limit_f = None
+    radius = np.full(len(grid), np.nan)
+    shape = np.abs(faded.vector[:6])
+    shape /= shape.max()
+    freq = faded.frequency_hz
+    for _ in range(4):  # shape and frequency of the balance, to a fixed point
+        k_eq, c_eq = lugre_describing_function(fr, grid[:, None] * shape[None, :], freq)
+        radius = np.array([mode(np.diag(k), b + np.diag(c)).radius
+                           for k, c in zip(k_eq, c_eq)])
+        s = _crossing(grid, radius)
+        if s is None:
+            limit = None
+            break
+        k1, c1 = lugre_describing_function(fr, s * shape, freq)
+        m1 = mode(np.diag(k1), b + np.diag(c1))
+        new_shape = np.abs(m1.vector[:6])
+        new_shape /= new_shape.max()
+        limit, limit_f = s * shape, m1.frequency_hz
+        _, U = loop(np.diag(k1), b + np.diag(c1))
+        v = m1.vector / np.max(np.abs(m1.vector[:6]))
+        force = np.abs(U @ v) * s
+        if np.max(np.abs(new_shape - shape)) < 1e-3 and abs(m1.frequency_hz - freq) < 0.05:
+            break
+        shape, freq = new_shape, m1.frequency_hz
+    return limit, limit_f, force, radius
 
 
 @dataclass

@@ -221,6 +221,54 @@ def _worker(tasks, results, parent_pid: int) -> None:
         return
 
 
+class _RunBook:
+    """What :func:`run_all` knows so far: the outcomes by key, the keys started, and which
+    worker process makes which run."""
+
+    def __init__(self, specs: list[RunSpec], runs_dir, on_run_done=None):
+        self.by_key = {spec.key: spec for spec in specs}
+        self.total = len(specs)
+        self.runs_dir = runs_dir
+        self.on_run_done = on_run_done
+        self.outcomes, self.started = {}, []
+        self.running = {}  # worker pid -> the key of the run it is making
+
+    def record(self, outcome: RunOutcome) -> None:
+        self.outcomes[outcome.spec.key] = _load_logs(outcome)
+        if self.on_run_done is not None:
+            self.on_run_done(len(self.outcomes), self.total, outcome)
+
+    def stopped(self, message: str) -> "Interrupted":
+        """An :class:`Interrupted` holding every run made so far; the runs started but
+        not reported are read back from their folders as ``interrupted``."""
+        for key in self.started:
+            if key not in self.outcomes:
+                self.outcomes[key] = _load_logs(_interrupted_outcome(self.by_key[key],
+                                                                     self.runs_dir))
+        error = Interrupted(message)
+        error.outcomes = list(self.outcomes.values())
+        return error
+
+    def handle(self, message) -> None:
+        """One message of a worker: ``("started", (key, pid))`` or ``("done", outcome)``."""
+        kind, value = message
+        if kind == "started":
+            self.started.append(value[0])
+            self.running[value[1]] = value[0]
+        else:
+            self.record(value)
+
+    def died(self, w) -> None:
+        """A worker gone without reporting its run (crashed, killed): the run failed."""
+        key = self.running.pop(w.pid, None)
+        if key is not None and key not in self.outcomes:
+            self.record(RunOutcome(self.by_key[key], "failed", f"its worker process died "
+                                   f"(exit code {w.exitcode})", {"status": "failed"}, {}))
+
+    def in_order(self, specs: list[RunSpec]) -> list[RunOutcome]:
+        return [self.outcomes[spec.key] for spec in specs if spec.key in self.outcomes]
+
+
 def run_all(specs: list[RunSpec], runs_dir, jobs: int, on_run_done=None) -> list[RunOutcome]:
     """Run ``specs`` on ``jobs`` processes (each builds its own diagram; ``spawn``, so no
     Drake state is forked). ``on_run_done(done, total, outcome)`` after each run.
@@ -229,34 +277,29 @@ def run_all(specs: list[RunSpec], runs_dir, jobs: int, on_run_done=None) -> list
     its run as ``interrupted``; SIGKILL after ``STOP_GRACE``) and :class:`Interrupted` is
     raised with the outcomes of the runs made so far in ``error.outcomes``.
     """
-    by_key = {spec.key: spec for spec in specs}
-    outcomes, started = {}, []
-
-    def record(outcome):
-        outcomes[outcome.spec.key] = _load_logs(outcome)
-        if on_run_done is not None:
-            on_run_done(len(outcomes), len(specs), outcome)
-
-    def stopped(message):
-        for key in started:
-            if key not in outcomes:
-                outcomes[key] = _load_logs(_interrupted_outcome(by_key[key], runs_dir))
-        error = Interrupted(message)
-        error.outcomes = list(outcomes.values())
-        return error
-
+    book = _RunBook(specs, runs_dir, on_run_done)
     if jobs <= 1:
-        for spec in specs:
-            started.append(spec.key)
-            try:
-                outcome = run_one(spec, runs_dir)
-            except KeyboardInterrupt:
-                raise stopped(f"stopped during {spec.key}") from None
-            record(outcome)
-            if outcome.status == "interrupted":
-                raise stopped(f"stopped during {spec.key}")
-        return list(outcomes.values())
+        return _run_here(specs, runs_dir, book)
+    return _run_on_workers(specs, runs_dir, jobs, book)
 
+
+def _run_here(specs: list[RunSpec], runs_dir, book: _RunBook) -> list[RunOutcome]:
+    """Run ``specs`` one after the other in this process."""
+    for spec in specs:
+        book.started.append(spec.key)
+        try:
+            outcome = run_one(spec, runs_dir)
+        except KeyboardInterrupt:
+            raise book.stopped(f"stopped during {spec.key}") from None
+        book.record(outcome)
+        if outcome.status == "interrupted":
+            raise book.stopped(f"stopped during {spec.key}")
+    return list(book.outcomes.values())
+
+
+def _run_on_workers(specs: list[RunSpec], runs_dir, jobs: int,
+                    book: _RunBook) -> list[RunOutcome]:
+    """Run ``specs`` on ``jobs`` spawned worker processes fed from a queue."""
     ctx = multiprocessing.get_context("spawn")
     tasks, results = ctx.Queue(), ctx.Queue()
     for spec in specs:
@@ -265,43 +308,15 @@ def run_all(specs: list[RunSpec], runs_dir, jobs: int, on_run_done=None) -> list
         tasks.put(None)
     workers = [ctx.Process(target=_worker, args=(tasks, results, os.getpid()), daemon=True)
                for _ in range(jobs)]
-
-    running = {}  # worker pid -> the key of the run it is making
-
-    def handle(message):
-        kind, value = message
-        if kind == "started":
-            started.append(value[0])
-            running[value[1]] = value[0]
-        else:
-            record(value)
-
-    def died(w) -> None:  # a worker gone without reporting its run (crashed, killed)
-        key = running.pop(w.pid, None)
-        if key is not None and key not in outcomes:
-            record(RunOutcome(by_key[key], "failed", f"its worker process died (exit code "
-                              f"{w.exitcode})", {"status": "failed"}, {}))
-
     try:
         for w in workers:
             w.start()
-        while len(outcomes) < len(specs):
-            try:
-                handle(results.get(timeout=0.5))
-            except queue.Empty:
-                for w in workers:
-                    if w.exitcode not in (None, 0):
-                        died(w)
-                if not any(w.is_alive() for w in workers):
-                    break
-        for w in workers:
-            w.join(timeout=5)
-            died(w)
-        return [outcomes[spec.key] for spec in specs if spec.key in outcomes]
+        _collect(workers, results, book)
+        return book.in_order(specs)
     except KeyboardInterrupt:
         with signals_deferred(discard=True):  # already stopping: more Ctrl-C change nothing
-            _stop_workers(workers, results, handle)
-            raise stopped("stopped by a signal") from None
+            _stop_workers(workers, results, book.handle)
+            raise book.stopped("stopped by a signal") from None
     finally:
         for w in workers:
             if w.is_alive():
@@ -310,6 +325,23 @@ def run_all(specs: list[RunSpec], runs_dir, jobs: int, on_run_done=None) -> list
         for q in (tasks, results):
             q.cancel_join_thread()
             q.close()
+
+
+def _collect(workers, results, book: _RunBook) -> None:
+    """Read the workers' messages until every run is reported or every worker is gone;
+    a worker that exits with an error fails the run it was making."""
+    while len(book.outcomes) < book.total:
+        try:
+            book.handle(results.get(timeout=0.5))
+        except queue.Empty:
+            for w in workers:
+                if w.exitcode not in (None, 0):
+                    book.died(w)
+            if not any(w.is_alive() for w in workers):
+                break
+    for w in workers:
+        w.join(timeout=5)
+        book.died(w)
 
 
 def _stop_workers(workers, results, handle) -> None:
@@ -482,19 +514,20 @@ def _reproduce_into(staged: Path, out_dir: Path, specs, scenarios, jobs: int,
     return done
 
 
-def _write_report(out_dir: Path, outcomes: dict, scenarios: dict, jobs: int, wall: float,
-                  stop: "Interrupted | None"):
-    """Figures, report.json and report.md of the runs in ``outcomes`` (only those)."""
-    drawn = draw_figures(outcomes, scenarios, out_dir)
-    made = {r.spec.key for r in outcomes.values()}
-    settings = {"duration_s": {k: s.duration for k, s in scenarios.items() if k in made},
-                "metrics_start_s": {k: s.logging.metrics_start for k, s in scenarios.items()
-                                    if k in made},
-                "jobs": jobs, "runs_wall_time_s": wall,
-                "payload_mass_kg": scenarios["four_axis_payload_RNTC"].plant.payload_mass}
-    if not settings["duration_s"]:  # stopped before any run: the planned settings
-        settings["duration_s"] = {k: s.duration for k, s in scenarios.items()}
-        settings["metrics_start_s"] = {k: s.logging.metrics_start for k, s in scenarios.items()}
+def _report_settings(outcomes: dict, scenarios: dict, jobs: int, wall: float) -> dict:
+    """The settings the report states: durations and metric windows of the runs made (of
+    every planned run when none was made), jobs, wall time, payload mass."""
+    made = {r.spec.key for r in outcomes.values()} & set(scenarios) or set(scenarios)
+    return {"duration_s": {k: s.duration for k, s in scenarios.items() if k in made},
+            "metrics_start_s": {k: s.logging.metrics_start for k, s in scenarios.items()
+                                if k in made},
+            "jobs": jobs, "runs_wall_time_s": wall,
+            "payload_mass_kg": scenarios["four_axis_payload_RNTC"].plant.payload_mass}
+
+
+def _summaries(outcomes: dict, out_dir: Path) -> dict:
+    """``{experiment: {controller: summary with status, message, run_dir}}`` in the
+    report's order (the paper's experiments, then the extensions; controllers as listed)."""
     summaries = {}
     order = EXPERIMENTS + tuple(e for e, _ in EXTENSION_RUNS)
     for (e, c), outcome in sorted(outcomes.items(), key=lambda item: (
@@ -502,9 +535,17 @@ def _write_report(out_dir: Path, outcomes: dict, scenarios: dict, jobs: int, wal
         summaries.setdefault(e, {})[c] = dict(
             outcome.summary, status=outcome.status, message=outcome.message,
             run_dir=os.path.relpath(outcome.out_dir or out_dir / "runs" / f"{e}_{c}", out_dir))
+    return summaries
+
+
+def _write_report(out_dir: Path, outcomes: dict, scenarios: dict, jobs: int, wall: float,
+                  stop: "Interrupted | None"):
+    """Figures, report.json and report.md of the runs in ``outcomes`` (only those)."""
+    drawn = draw_figures(outcomes, scenarios, out_dir)
     controller_configs = {kind: scenarios[f"four_axis_{kind}"].controller
                           for kind in CONTROLLER_KINDS}
-    data = report.build(summaries, checks(outcomes, scenarios), controller_configs, settings,
+    data = report.build(_summaries(outcomes, out_dir), checks(outcomes, scenarios),
+                        controller_configs, _report_settings(outcomes, scenarios, jobs, wall),
                         [p.name for p in drawn])
     if (out_dir / "runs" / "four_axis_RNTC" / "replay.html").is_file():
         data["html_replay"] = "runs/four_axis_RNTC/replay.html"

@@ -11,14 +11,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "stewart_drake"
 LIMIT = 15  # the top of radon's rank C
 #: Functions above the limit, each capped at its present value (module.function).
 KNOWN = {
-    # landed with issue 9 (results never lost) and issue 7 after this test: to be split
-    "results.foreign_entries": 33,
-    "reproduce.run_all": 23,
-    "reproduce._write_report": 18,
-    "hold_oscillation.analyse_hold": 19,
     # landed with issues 8 and 9 at the same merge: to be split
-    "faults.FaultConfig.validate": 25,
-    "study.report.markdown": 25,
     "supervisor.Supervisor._detect": 16,
     # issue 7's numba kernels: flat compiled loops (inlined on purpose, for speed)
     "kernels.forward_kinematics": 22,
