@@ -21,6 +21,7 @@ import json
 import statistics
 
 import numpy as np
+from quantities import print_quantities
 
 from stewart_drake.friction import FrictionConfig
 from stewart_drake.geometry import PlatformGeometry
@@ -93,16 +94,7 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(out, indent=1))
         return 0
-    for key, value in out.items():
-        if isinstance(value, dict):
-            for k, v in value.items():
-                print(f"{key + '.' + k:44s} {v:.4g}")
-        elif isinstance(value, list):
-            print(f"{key:44s} " + " ".join(f"{v:.3g}" for v in value))
-        elif isinstance(value, str):
-            print(f"{key:44s} {value}")
-        else:
-            print(f"{key:44s} {value:.4g}")
+    print_quantities(out, width=44)
     return 0
 
 

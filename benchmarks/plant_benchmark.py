@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
+from quantities import print_quantities
 
 from stewart_drake.geometry import PlatformGeometry  # noqa: E402
 from stewart_drake.kinematics import (  # noqa
@@ -87,13 +88,7 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(out, indent=1))
         return 0
-    print(f"{'quantity':40s} value")
-    for key, value in out.items():
-        if isinstance(value, dict):
-            for k, v in value.items():
-                print(f"{key + '.' + k:40s} {v:.4g}")
-        else:
-            print(f"{key:40s} {value:.4g}")
+    print_quantities(out, width=40, header=True)
     return 0
 
 

@@ -95,14 +95,22 @@ def _non_negative(text: str) -> float:
     return _number(text, 0.0, strict=False)
 
 
-def _jobs(text: str) -> int:
+def _integer(text: str, lowest: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
+    if value < lowest:
+        raise argparse.ArgumentTypeError(f"{value} is invalid: allowed an integer >= {lowest}")
     return value
+
+
+def _count(text: str) -> int:
+    return _integer(text, 1)
+
+
+def _index(text: str) -> int:
+    return _integer(text, 0)
 
 
 def _add_run_length(parser) -> None:
@@ -270,26 +278,6 @@ def cmd_diagram(args) -> int:
 
 
 # ------------------------------------------------------------------------------------------
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: allowed an integer >= 1")
-    return value
-
-
-def _index(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: allowed an integer >= 0")
-    return value
-
-
 def cmd_study(args) -> int:
     from .study import load_study, run_study
     from .study.run import default_out_dir, write_sample_files
@@ -380,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "chart, report.md and report.json.")
     p.add_argument("--out", metavar="DIR", default="results/reproduce",
                    help="output folder (default: results/reproduce)")
-    p.add_argument("--jobs", type=_jobs, metavar="N",
+    p.add_argument("--jobs", type=_count, metavar="N",
                    help="parallel processes (default: the number of CPUs)")
     _add_run_length(p)
     _add_set(p)

@@ -22,7 +22,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.trajectories import PiecewisePolynomial
 
 from . import kernels
-from .errors import ConfigurationError, require
+from .errors import ConfigurationError, SelfChecking, require
 from .geometry import AXES, PlatformGeometry
 from .kinematics import inverse_kinematics
 from .sampled import SAMPLE_PERIOD
@@ -42,7 +42,7 @@ def _finite(value) -> bool:
 
 
 @dataclass
-class Sinusoid:
+class Sinusoid(SelfChecking):
     """One term ``amplitude sin(2 pi frequency t + phase)`` on one task coordinate.
 
     ``axis``: one of x, y, z, roll, pitch, yaw. ``amplitude``: in **mm** for x, y, z and in
@@ -54,9 +54,6 @@ class Sinusoid:
     amplitude: float = 0.0
     frequency: float = 0.0
     phase: float = 0.0
-
-    def __post_init__(self):
-        self.validate()
 
     def validate(self, name: str = "sinusoid") -> None:
         require(self.axis in AXES, f"{name}.axis", self.axis, f"one of {', '.join(AXES)}")
@@ -79,7 +76,7 @@ class Sinusoid:
 
 
 @dataclass
-class CommandConfig:
+class CommandConfig(SelfChecking):
     """A command around the home pose: sinusoids plus an optional pose table.
 
     ``csv_file``: a CSV with header ``t,x,y,z,roll,pitch,yaw`` holding **absolute** poses
@@ -93,9 +90,6 @@ class CommandConfig:
     sinusoids: list[Sinusoid] = field(default_factory=list)
     csv_file: str = ""
     fade_in: float = 0.0
-
-    def __post_init__(self):
-        self.validate()
 
     def validate(self) -> None:
         for i, sinusoid in enumerate(self.sinusoids):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 
 class ConfigurationError(ValueError):
     """A parameter, scenario field or input is outside what the model accepts.
@@ -15,3 +17,20 @@ def require(condition: bool, field: str, value, allowed: str) -> None:
     """Raise :class:`ConfigurationError` unless ``condition`` holds."""
     if not condition:
         raise ConfigurationError(f"{field} = {value!r} is invalid: allowed {allowed}")
+
+
+def require_vector(values, field: str, names, bound: float, unit: str) -> None:
+    """Require ``values`` to hold one finite number per name in ``names`` (e.g. ``("x",
+    "y")``), each within ``[-bound, bound]`` (in ``unit``)."""
+    require(len(values) == len(names), field, values,
+            f"{len(names)} values [{', '.join(names)}] ({unit})")
+    for i, value in enumerate(values):
+        require(math.isfinite(value) and abs(value) <= bound, f"{field}[{i}]", value,
+                f"[{-bound:g}, {bound:g}] {unit}")
+
+
+class SelfChecking:
+    """A dataclass base that runs ``self.validate()`` on construction."""
+
+    def __post_init__(self):
+        self.validate()

@@ -34,7 +34,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 
 from . import kernels
 from .end_stops import EndStopConfig, EndStopLaw
-from .errors import ConfigurationError, require
+from .errors import ConfigurationError, SelfChecking, require, require_vector
 from .force_elements import SumOfLaws, build_leg_force_element, build_zero_force_element
 from .friction import FrictionConfig, LuGreFriction
 from .geometry import PlatformGeometry
@@ -59,7 +59,7 @@ from .sampled import SAMPLE_PERIOD
 
 
 @dataclass
-class PlantConfig:
+class PlantConfig(SelfChecking):
     """How the plant is built. SI units."""
 
     closure: str = "bushing"  # "bushing" (continuous) or "ball_constraint" (discrete SAP)
@@ -84,9 +84,6 @@ class PlantConfig:
     calibration: CalibrationErrors = field(default_factory=CalibrationErrors)
     model_errors: ModelErrors = field(default_factory=ModelErrors)
 
-    def __post_init__(self):
-        self.validate()
-
     def validate(self, prefix: str = "plant") -> None:
         require(self.closure in CLOSURES, f"{prefix}.closure", self.closure,
                 f"one of {CLOSURES}")
@@ -103,11 +100,8 @@ class PlantConfig:
                 f"{prefix}.payload_mass", self.payload_mass, "[0, 200] kg")
         require(math.isfinite(self.payload_height) and 0.01 <= self.payload_height <= 0.5,
                 f"{prefix}.payload_height", self.payload_height, "[0.01, 0.5] m")
-        require(len(self.payload_com_offset) == 2, f"{prefix}.payload_com_offset",
-                self.payload_com_offset, "2 values [x, y] (m)")
-        for i, value in enumerate(self.payload_com_offset):
-            require(math.isfinite(value) and abs(value) <= 0.2,
-                    f"{prefix}.payload_com_offset[{i}]", value, "[-0.2, 0.2] m")
+        require_vector(self.payload_com_offset, f"{prefix}.payload_com_offset", ("x", "y"),
+                       0.2, "m")
         require(math.isfinite(self.payload_inertia_scale)
                 and 0.1 <= self.payload_inertia_scale <= 10.0,
                 f"{prefix}.payload_inertia_scale", self.payload_inertia_scale, "[0.1, 10]")

@@ -23,7 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .errors import require
+from .errors import SelfChecking, require, require_vector
 from .geometry import PlatformGeometry
 
 MAX_CALIBRATION_ERROR = 0.01  # m per coordinate: a mis-built platform, not a calibration
@@ -44,15 +44,12 @@ def _check_6x3(prefix: str, name: str, values) -> None:
 
 
 @dataclass
-class CalibrationErrors:
+class CalibrationErrors(SelfChecking):
     """Offsets (m) of the plant's joint centres from the nominal layout: base points in
     frame L, top points in frame U, row i for leg i."""
 
     base_point_errors: list[list[float]] = field(default_factory=_zeros_6x3)
     top_point_errors: list[list[float]] = field(default_factory=_zeros_6x3)
-
-    def __post_init__(self):
-        self.validate()
 
     def validate(self, prefix: str = "plant.calibration") -> None:
         _check_6x3(prefix, "base_point_errors", self.base_point_errors)
@@ -64,7 +61,7 @@ class CalibrationErrors:
 
 
 @dataclass
-class ModelErrors:
+class ModelErrors(SelfChecking):
     """The plant's mass properties where they differ from the nominal geometry's.
     ``plate_mass_error`` (kg) and ``plate_inertia_error`` ([dIxx, dIyy, dIzz], kg m^2) are
     added to the plate's; ``housing_mass``, ``rod_mass`` (kg) and ``rotor_inertia``
@@ -76,17 +73,11 @@ class ModelErrors:
     rod_mass: typing.Optional[float] = None
     rotor_inertia: typing.Optional[float] = None
 
-    def __post_init__(self):
-        self.validate()
-
     def validate(self, prefix: str = "plant.model_errors") -> None:
         require(math.isfinite(self.plate_mass_error) and abs(self.plate_mass_error) <= 20.0,
                 f"{prefix}.plate_mass_error", self.plate_mass_error, "[-20, 20] kg")
-        require(len(self.plate_inertia_error) == 3, f"{prefix}.plate_inertia_error",
-                self.plate_inertia_error, "3 values [dIxx, dIyy, dIzz] (kg m^2)")
-        for i, value in enumerate(self.plate_inertia_error):
-            require(math.isfinite(value) and abs(value) <= 0.3,
-                    f"{prefix}.plate_inertia_error[{i}]", value, "[-0.3, 0.3] kg m^2")
+        require_vector(self.plate_inertia_error, f"{prefix}.plate_inertia_error",
+                       ("dIxx", "dIyy", "dIzz"), 0.3, "kg m^2")
         for name, upper in (("housing_mass", 20.0), ("rod_mass", 20.0),
                             ("rotor_inertia", 1e-3)):
             value = getattr(self, name)

@@ -10,7 +10,7 @@ under every controller (PID's 2.4 mm / 1.7 deg included) with a margin of about 
 import math
 from dataclasses import dataclass
 
-from .errors import require
+from .errors import SelfChecking, require
 
 #: summary key -> bounds field, for the checks of check_bounds.
 CHECKS = (("max_translation_mm", "max_translation_mm"),
@@ -19,16 +19,13 @@ CHECKS = (("max_translation_mm", "max_translation_mm"),
 
 
 @dataclass
-class RunBounds:
+class RunBounds(SelfChecking):
     """Bounds on a run's figures of merit (mm, deg, fraction of cylinder-samples)."""
 
     enabled: bool = True
     max_translation_mm: float = 5.0
     max_rotation_deg: float = 3.0
     max_saturated_fraction: float = 0.01
-
-    def __post_init__(self):
-        self.validate()
 
     def validate(self, prefix: str = "bounds") -> None:
         require(isinstance(self.enabled, bool), f"{prefix}.enabled", self.enabled,

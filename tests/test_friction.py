@@ -27,10 +27,9 @@ from stewart_drake.friction import (
 ROD_MASS = 5.0  # kg, rod plus the reflected rotor inertia of a ball-screw cylinder
 
 
-def simulate_rods(config: FrictionConfig, forces, duration: float, ramp: float = 0.0):
-    """Push six resting rods with actuator ``forces`` (reached linearly over ``ramp`` s,
-    then held); return (positions, speeds) at ``duration``."""
-    builder = DiagramBuilder()
+def add_rods_with_friction(builder: DiagramBuilder, config: FrictionConfig):
+    """Six resting rods of ``ROD_MASS`` with :class:`CylinderFriction` acting on them; the
+    plant's actuation input is left to the caller."""
     plant, joints = add_six_rods(builder, config.viscous, mass=ROD_MASS)
     friction = builder.AddSystem(CylinderFriction(
         config, [j.velocity_start() for j in joints], plant.num_positions(),
@@ -38,6 +37,14 @@ def simulate_rods(config: FrictionConfig, forces, duration: float, ramp: float =
     builder.Connect(plant.get_state_output_port(), friction.get_input_port(0))
     builder.Connect(friction.get_output_port(0),
                     plant.get_applied_generalized_force_input_port())
+    return plant
+
+
+def simulate_rods(config: FrictionConfig, forces, duration: float, ramp: float = 0.0):
+    """Push six resting rods with actuator ``forces`` (reached linearly over ``ramp`` s,
+    then held); return (positions, speeds) at ``duration``."""
+    builder = DiagramBuilder()
+    plant = add_rods_with_friction(builder, config)
     forces = np.asarray(forces, dtype=float)[:, None]
     push = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(
         [0.0, max(ramp, 1e-9), duration + 1.0], np.hstack([0 * forces, forces, forces]))))
@@ -167,13 +174,7 @@ def test_presliding_ring_is_damped_by_the_micro_damping():
     config = FrictionConfig()
     push = 0.02 * np.asarray(config.coulomb)
     builder = DiagramBuilder()
-    plant, joints = add_six_rods(builder, config.viscous, mass=ROD_MASS)
-    friction = builder.AddSystem(CylinderFriction(
-        config, [j.velocity_start() for j in joints], plant.num_positions(),
-        plant.num_velocities()))
-    builder.Connect(plant.get_state_output_port(), friction.get_input_port(0))
-    builder.Connect(friction.get_output_port(0),
-                    plant.get_applied_generalized_force_input_port())
+    plant = add_rods_with_friction(builder, config)
     source = builder.AddSystem(TrajectorySource(PiecewisePolynomial(push[:, None])))
     builder.Connect(source.get_output_port(0), plant.get_actuation_input_port())
     logger = LogVectorOutput(plant.get_state_output_port(), builder, 1e-4)
