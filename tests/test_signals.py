@@ -52,6 +52,21 @@ class Command:
                 pytest.fail(f"no {text!r} within {timeout} s: {''.join(self.lines)}")
             time.sleep(0.05)
 
+    def cpu_time(self) -> float:
+        """CPU seconds (user + system) the command's own process has used so far."""
+        fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # 14, 15
+
+    def work_for(self, seconds: float, timeout: float = 300.0) -> None:
+        """Let the command use ``seconds`` more of CPU time (not of wall time: under load,
+        as with pytest -n, a wall-clock wait could stop it before it got anywhere)."""
+        until, deadline = self.cpu_time() + seconds, time.monotonic() + timeout
+        while self.cpu_time() < until:
+            if self.process.poll() is not None or time.monotonic() > deadline:
+                self.kill()
+                pytest.fail(f"did not run {seconds} s of CPU time: {''.join(self.lines)}")
+            time.sleep(0.05)
+
     def stop(self, signum, timeout: float = 180.0) -> int:
         os.killpg(self.process.pid, signum)  # the whole group, as a terminal's Ctrl-C
         try:
@@ -111,7 +126,7 @@ def test_simulate_stopped_keeps_the_earlier_run_beside_the_partial_one(signum, t
     command = Command(["simulate", "four_axis", "--duration", "60", "--metrics-start", "0.1",
                        "--out", str(out)], tmp_path)
     command.wait_for("running")
-    time.sleep(0.5)
+    command.work_for(0.5)
     code = command.stop(signum)
     assert code == 130, "".join(command.lines)
     assert "interrupted" in "".join(command.lines)
