@@ -137,16 +137,22 @@ def _runs_entries(runs: Path) -> list[str]:
     return foreign
 
 
+def _foreign_folder(p: Path, job: dict | None) -> list[str]:
+    """The foreign entries of a folder ``p`` in a results folder: the earlier results'
+    (``previous/``), a job's runs (``runs/``), or the whole folder."""
+    if p.name == PREVIOUS:
+        return [f"{PREVIOUS}/{e}" for e in foreign_entries(p)]
+    if p.name == RUNS and job is not None:
+        return _runs_entries(p)
+    return [p.name + "/"]
+
+
 def _foreign_entry(p: Path, known: set, job: dict | None) -> list[str]:
     """The foreign entries that one entry ``p`` of a results folder stands for."""
     if p.is_symlink() or not (p.is_dir() or p.is_file()):
         return [p.name]
-    if p.is_dir() and p.name == PREVIOUS:
-        return [f"{PREVIOUS}/{e}" for e in foreign_entries(p)]
-    if p.is_dir() and p.name == RUNS and job is not None:
-        return _runs_entries(p)
     if p.is_dir():
-        return [p.name + "/"]
+        return _foreign_folder(p, job)
     ours = (p.name in known or _TEMPORARY.match(p.name)
             or (job is not None and FIGURE_NAME.match(p.name)))
     return [] if ours else [p.name]
