@@ -24,6 +24,14 @@ REPO = Path(__file__).resolve().parents[1]
 SIGNALS = [signal.SIGINT, signal.SIGTERM]
 
 
+#: ``python -m stewart_drake.cli`` with Ctrl-C's default handler, as a shell gives it: a
+#: process started with SIGINT ignored (some test runners' workers, once a tool in them has
+#: ignored it) passes that on, and Python then leaves SIGINT ignored.
+TERMINAL_LAUNCH = ("import runpy, signal; "
+                   "signal.signal(signal.SIGINT, signal.default_int_handler); "
+                   "runpy.run_module('stewart_drake.cli', run_name='__main__', alter_sys=True)")
+
+
 class Command:
     """``python -m stewart_drake.cli ARGS`` in a session (process group) of its own, its
     stderr read line by line as it comes."""
@@ -31,7 +39,7 @@ class Command:
     def __init__(self, args, cwd: Path):
         env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "stewart_drake.cli", *args], cwd=cwd, env=env,
+            [sys.executable, "-c", TERMINAL_LAUNCH, *args], cwd=cwd, env=env,
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
         self.lines = []
         self.reader = threading.Thread(target=self._read, daemon=True)
