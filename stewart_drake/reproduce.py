@@ -41,7 +41,13 @@ from .errors import require
 from .gains import CONTROLLER_KINDS
 from .kinematics import body_angular_velocity, inverse_kinematics
 from .metrics import tracking_error
-from .results import folder_lock, publish, staging_folder, write_atomically
+from .results import (
+    folder_lock,
+    publish,
+    remove_leftovers,
+    staging_folder,
+    write_atomically,
+)
 from .runner import check_output_dir, run_scenario
 from .scenarios import Scenario, load_paper_scenario
 from .stopping import raise_interrupt, signals_deferred
@@ -325,6 +331,8 @@ def _run_on_workers(specs: list[RunSpec], runs_dir, jobs: int,
         for q in (tasks, results):
             q.cancel_join_thread()
             q.close()
+        for key in book.started:  # a worker stopped mid-save leaves its temporaries
+            remove_leftovers(Path(runs_dir) / key)
 
 
 def _collect(workers, results, book: _RunBook) -> None:

@@ -74,6 +74,38 @@ def staging_folder(out_dir) -> Path:
     return tmp
 
 
+def remove_leftovers(out_dir) -> list[Path]:
+    """Remove what a killed or interrupted writer of ``out_dir`` left beside it: its
+    staging folders (:func:`staging_folder`) and its lock file. Nothing while a process
+    still holds the lock (a live writer owns them). Returns what was removed (for a parent
+    whose worker stopped mid-run)."""
+    out_dir = Path(out_dir)
+    lock = lock_path(out_dir)
+    fd = None
+    try:
+        fd = os.open(lock, os.O_RDWR)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except FileNotFoundError:
+        pass
+    except OSError:  # held: its writer is alive
+        os.close(fd)
+        return []
+    try:
+        staging = re.compile(rf"^\.{re.escape(out_dir.name)}\.[A-Za-z0-9_]{{8}}$")
+        removed = [entry for entry in (sorted(out_dir.parent.iterdir())
+                                       if out_dir.parent.is_dir() else [])
+                   if entry.is_dir() and staging.match(entry.name)]
+        for entry in removed:
+            shutil.rmtree(entry, ignore_errors=True)
+        if fd is not None:
+            lock.unlink(missing_ok=True)  # while locked: nobody else holds this inode
+            removed.append(lock)
+        return removed
+    finally:
+        if fd is not None:
+            os.close(fd)
+
+
 def publish(staged, out_dir, interrupted: bool = False) -> Path:
     """Move the complete folder ``staged`` to ``out_dir`` (see the module docstring for
     ``previous/``). On an error every move is undone and ``staged`` is left to the caller."""

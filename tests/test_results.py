@@ -21,6 +21,7 @@ from stewart_drake.results import (
     folder_lock,
     foreign_entries,
     publish,
+    remove_leftovers,
     staging_folder,
     write_atomically,
 )
@@ -149,6 +150,40 @@ def test_a_second_writer_is_refused_naming_the_holder(tmp_path, capsys):
         with folder_lock(out):
             assert results.lock_path(out).exists()
     assert not results.lock_path(out).exists()
+
+
+STAGE_AND_HOLD = """
+import sys
+from stewart_drake.results import folder_lock, staging_folder
+with folder_lock(sys.argv[1]):
+    staging_folder(sys.argv[1])
+    print("locked", flush=True)
+    sys.stdin.readline()
+"""
+
+
+def test_a_killed_writers_lock_and_staging_folder_are_removed_once_it_is_gone(tmp_path):
+    """What reproduce's parent does for a worker stopped mid-save: while the writer
+    lives nothing is removed; once it is killed (SIGKILL: no cleanup of its own) the lock and
+    the staging folder go, and nothing else beside the folder is touched."""
+    out = tmp_path / "runs" / "four_axis_RNTC"
+    neighbour = tmp_path / "runs" / ".four_axis_NCFFC.abcd1234"  # another run's
+    neighbour.mkdir(parents=True)
+    writer = subprocess.Popen([sys.executable, "-c", STAGE_AND_HOLD, str(out)], text=True,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert writer.stdout.readline().strip() == "locked"
+    staged = [p for p in out.parent.iterdir() if p.name.startswith(".four_axis_RNTC.")
+              and p.is_dir()]
+    assert len(staged) == 1 and results.lock_path(out).exists()
+    assert remove_leftovers(out) == []  # the lock is held: the writer owns them
+    assert staged[0].is_dir() and results.lock_path(out).exists()
+    writer.kill()
+    writer.wait(timeout=30)
+    assert results.lock_path(out).exists()  # a killed writer removes nothing itself
+    assert remove_leftovers(out) == [*staged, results.lock_path(out)]
+    assert sorted(p.name for p in out.parent.iterdir()) == [neighbour.name]
+    assert remove_leftovers(out) == []
 
 
 # --------------------------------------------------------------------------------------
