@@ -182,7 +182,9 @@ def test_reproduce_stopped_stops_its_workers_and_reports_only_its_runs(signum, t
     reported = {f"{e}_{c}": r for e, runs in report["experiments"].items()
                 for c, r in runs.items()}
     saved = {p.name for p in (out / "runs").iterdir()}
-    assert 1 <= len(reported) < len(plan())
+    # Under load (pytest -n) the signal can land once the last runs have started: then
+    # every run is reported, each as completed or interrupted (checked below).
+    assert 1 <= len(reported) <= len(plan())
     assert saved <= set(reported)  # no run folder the report does not describe
     statuses = {}
     for key, entry in reported.items():
