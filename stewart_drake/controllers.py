@@ -121,7 +121,17 @@ class ForceController(SampledSystem):
         return extra
 
     # -- SampledSystem ----------------------------------------------------------------
-    _compiled = False  # a subclass with a kernel sets it and implements _step_into
+    _compiled = False  # a subclass with a kernel sets it, _kernel and _kernel_inputs
+    _kernel = None  # kernels.<law>_step(x, input_a, input_b, reference, params, out)
+    _kernel_inputs = ()  # the three input ports the kernel reads, in its order
+
+    def _step_into(self, context, x, out):
+        """One compiled call (the law's kernel) when there is one, else the numpy step."""
+        if not self._compiled:
+            return super()._step_into(context, x, out)
+        a, b, c = self._kernel_inputs
+        self._kernel(x, a.Eval(context), b.Eval(context), c.Eval(context),
+                     self._kernel_params, out)
 
     @wraps_step_into
     def _step(self, context, x: np.ndarray):
@@ -202,12 +212,8 @@ class TaskSpaceController(ForceController):
             getattr(self, "_eps2", 1.0), self.model.mass, self.model.inertia,
             self._ff is not None, self._ff_coulomb, self._ff_viscous, self._ff_inv_v,
             self._a, self._b, self.force_limit, self.period)
-
-    def _step_into(self, context, x, out):
-        if not self._compiled:
-            return super()._step_into(context, x, out)
-        kernels.task_space_step(x, self._q_hat.Eval(context), self._qdot_hat.Eval(context),
-                                self._reference.Eval(context), self._kernel_params, out)
+        self._kernel = kernels.task_space_step
+        self._kernel_inputs = (self._q_hat, self._qdot_hat, self._reference)
 
     @property
     def is_robust(self) -> bool:
@@ -283,12 +289,8 @@ class JointSpacePidController(ForceController):
             kernels.JOINT_PID_PARAMS, self._kp, self._ki, self._kd, self._zero_slope,
             self._ff is not None, self._ff_coulomb, self._ff_viscous, self._ff_inv_v,
             self._a, self._b, self.force_limit, self.period)
-
-    def _step_into(self, context, x, out):
-        if not self._compiled:
-            return super()._step_into(context, x, out)
-        kernels.joint_pid_step(x, self._lengths.Eval(context), self._rates.Eval(context),
-                               self._reference.Eval(context), self._kernel_params, out)
+        self._kernel = kernels.joint_pid_step
+        self._kernel_inputs = (self._lengths, self._rates, self._reference)
 
     def _law(self, context, reference, extra):
         l_d, ldot_d = self.desired_leg_motion(reference[0:6], reference[6:12])
