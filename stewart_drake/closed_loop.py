@@ -5,7 +5,10 @@
 Sensor path: truth ``leg_lengths`` -> LengthSensor -> EncoderFaults (faults.py) ->
 estimator and supervisor. Force path: controller ``force`` (logged as ``force``, the
 commanded force) -> Supervisor (supervisor.py) -> ForceFaults -> plant actuation (logged as
-``applied_force``). Each path is wired by one small function below.
+``applied_force``). Each path is wired by one small function below. A fault stage is in
+the diagram only when the scenario injects faults of its kind: without, it would be an
+identity that still costs a Python call per sample and the simulator's bookkeeping of one
+more system per integrator step (issue 7).
 
 ``build_closed_loop(scenario)`` assembles it; ``ClosedLoop.initialize(context)`` puts the
 plant at the command's initial pose in static balance and every stage at rest there.
@@ -23,7 +26,7 @@ from .commands import TaskSpaceCommand, trajectory
 from .controllers import make_controller
 from .errors import require
 from .estimator import PoseEstimator
-from .faults import EncoderFaults, ForceFaults
+from .faults import ENCODER_KINDS, FORCE_KINDS, EncoderFaults, ForceFaults
 from .kinematics import inverse_kinematics
 from .plant import StewartPlatform, add_stewart_platform
 from .sampled import SAMPLE_PERIOD
@@ -40,7 +43,8 @@ LOGGED = {
     "leg_lengths": ("truth", "leg_lengths"),
     "closure_gap": ("truth", "closure_gap"),
     "measured_lengths": ("sensor", "measured_lengths"),
-    "encoder_readings": ("encoder_faults", "faulty_lengths"),  # what the controller reads
+    # what the estimator reads: EncoderFaults' output, the sensor's without encoder faults
+    "encoder_readings": ("readings", None),
     "gyro": ("gyro", "angular_velocity"),
     "lengths_hat": ("estimator", "lengths_hat"),
     "length_rates_hat": ("estimator", "length_rates_hat"),
@@ -54,7 +58,8 @@ LOGGED = {
     "w2_norm": ("controller", "w2_norm"),
     "supervisor_status": ("supervisor", "status"),  # [state, fault code, leg, time]
     "force_residual": ("supervisor", "force_residual"),  # N, sent - delivered (estimated)
-    "applied_force": ("actuators", "applied_force"),  # what reaches the plant
+    # what reaches the plant: the actuators' output, the force path's end without them
+    "applied_force": ("applied", None),
 }
 
 
@@ -97,8 +102,9 @@ class ClosedLoop:
         plant_context = self.platform.plant.GetMyMutableContextFromRoot(root_context)
         if self.platform.config.closure == "bushing" and not np.any(qdot0):
             force = self.platform.static_balance(plant_context, q0)
-            self.actuators.set_initial_force(
-                self.actuators.GetMyMutableContextFromRoot(root_context), force)
+            if self.actuators is not None:
+                self.actuators.set_initial_force(
+                    self.actuators.GetMyMutableContextFromRoot(root_context), force)
         else:
             self.platform.set_task_state(plant_context, q0, qdot0)
         self.estimator.set_initial_pose(
@@ -169,24 +175,25 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     builder.Connect(truth.GetOutputPort("leg_lengths"), sensor.GetInputPort("true_lengths"))
     builder.Connect(truth.GetOutputPort("task_pose"), gyro.GetInputPort("task_pose"))
     builder.Connect(truth.GetOutputPort("task_velocity"), gyro.GetInputPort("task_velocity"))
-    readings = add_encoder_path(builder, scenario, sensor)
-    builder.Connect(readings.GetOutputPort("faulty_lengths"),
-                    estimator.GetInputPort("measured_lengths"))
+    encoder_faults, readings = add_encoder_path(builder, scenario, sensor)
+    builder.Connect(readings, estimator.GetInputPort("measured_lengths"))
     for port in ("q_hat", "qdot_hat", "lengths_hat", "length_rates_hat"):
         if controller.HasInputPort(port):
             builder.Connect(estimator.GetOutputPort(port), controller.GetInputPort(port))
     builder.Connect(command.GetOutputPort("reference"), controller.GetInputPort("reference"))
-    actuators = add_actuators(builder, scenario.actuators, platform.force_input,
-                              timing_for_scenario(scenario, live=meshcat is not None))
-    supervisor, force_faults = add_force_path(
-        builder, scenario, q0, command, readings, estimator, controller,
-        actuators.GetInputPort("commanded_force"))
+    actuators, applied = add_actuators(
+        builder, scenario.actuators, platform.force_input,
+        timing_for_scenario(scenario, live=meshcat is not None))
+    supervisor, force_faults, delivered = add_force_path(
+        builder, scenario, q0, command, readings, estimator, controller, applied)
     parts = dict(command=command, truth=truth, sensor=sensor, gyro=gyro, estimator=estimator,
-                 controller=controller, supervisor=supervisor, encoder_faults=readings,
-                 force_faults=force_faults, actuators=actuators)
+                 controller=controller, supervisor=supervisor)
+    named = dict(readings=readings, applied=delivered if actuators is None
+                 else actuators.GetOutputPort("applied_force"))
     # One logger for everything (a Multiplexer in front): every extra logger would cost
     # the simulator per integrator step, not per sample.
-    ports = [parts[part].GetOutputPort(port) for part, port in LOGGED.values()]
+    ports = [named[part] if port is None else parts[part].GetOutputPort(port)
+             for part, port in LOGGED.values()]
     mux = builder.AddNamedSystem("log_mux", Multiplexer([p.size() for p in ports]))
     for i, port in enumerate(ports):
         builder.Connect(port, mux.get_input_port(i))
@@ -199,50 +206,65 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
         visualizer = add_visualizer(builder, platform.scene_graph, meshcat)
     diagram = builder.Build()
     diagram.set_name(f"stewart_closed_loop_{controller.get_name()}")
-    continuous = ("truth", "actuators") if scenario.actuators.is_continuous else ("truth",)
+    continuous = ("truth", "applied") if scenario.actuators.is_continuous else ("truth",)
     return ClosedLoop(scenario, diagram, platform, command, sensor, gyro, estimator,
-                      controller, traj, supervisor=supervisor, encoder_faults=readings,
+                      controller, traj, supervisor=supervisor, encoder_faults=encoder_faults,
                       force_faults=force_faults, actuators=actuators, loggers=loggers,
                       log_sizes=log_sizes, visualizer=visualizer, meshcat=meshcat,
                       continuous_parts=continuous, sample_offset=offset)
 
 
-def add_encoder_path(builder, scenario: Scenario, sensor) -> EncoderFaults:
-    """LengthSensor -> EncoderFaults (the scenario's encoder faults; a pass-through
-    without): what the estimator and the supervisor read."""
+def has_faults(scenario: Scenario, kinds) -> bool:
+    """Whether ``scenario`` injects a fault of one of ``kinds``."""
+    return any(fault.kind in kinds for fault in scenario.faults)
+
+
+def add_encoder_path(builder, scenario: Scenario, sensor):
+    """LengthSensor -> EncoderFaults, when the scenario has encoder faults. Returns (the
+    stage or None, the output port the estimator and the supervisor read)."""
+    readings = sensor.GetOutputPort("measured_lengths")
+    if not has_faults(scenario, ENCODER_KINDS):
+        return None, readings
     faults = builder.AddNamedSystem("encoder_faults", EncoderFaults(
         scenario.faults, offset=scenario.plant.sample_offset))
-    builder.Connect(sensor.GetOutputPort("measured_lengths"), faults.GetInputPort("lengths"))
-    return faults
+    builder.Connect(readings, faults.GetInputPort("lengths"))
+    return faults, faults.GetOutputPort("faulty_lengths")
 
 
 def add_force_path(builder, scenario: Scenario, q0, command, readings, estimator,
-                   controller, plant_force_input) -> tuple[Supervisor, ForceFaults]:
-    """controller ``force`` -> Supervisor -> ForceFaults -> ``plant_force_input`` (the
-    actuators' command). The
-    supervisor reads the encoders (``readings``), the estimator, the command and the
-    controller's force and saturation flags."""
+                   controller, plant_force_input):
+    """controller ``force`` -> Supervisor -> ForceFaults (when the scenario has force
+    faults) -> ``plant_force_input`` (the actuators' command, or the plant's input). The
+    supervisor reads the encoders (``readings``, an output port), the estimator, the
+    command and the controller's force and saturation flags. Returns (supervisor, the
+    force fault stage or None, the output port at the path's end)."""
     supervisor = builder.AddNamedSystem("supervisor", Supervisor(
         scenario.geometry, scenario.supervisor, limits_for_scenario(scenario),
         initial_pose=q0, offset=scenario.plant.sample_offset))
-    builder.Connect(readings.GetOutputPort("faulty_lengths"),
-                    supervisor.GetInputPort("measured_lengths"))
+    builder.Connect(readings, supervisor.GetInputPort("measured_lengths"))
     for port in ("q_hat", "qdot_hat", "qddot_hat", "fk_status"):
         builder.Connect(estimator.GetOutputPort(port), supervisor.GetInputPort(port))
     builder.Connect(command.GetOutputPort("reference"), supervisor.GetInputPort("reference"))
     for port in ("force", "saturated"):
         builder.Connect(controller.GetOutputPort(port), supervisor.GetInputPort(port))
-    force_faults = builder.AddNamedSystem("force_faults", ForceFaults(
-        scenario.faults, offset=scenario.plant.sample_offset))
-    builder.Connect(supervisor.GetOutputPort("force"), force_faults.GetInputPort("force"))
-    builder.Connect(force_faults.GetOutputPort("faulty_force"), plant_force_input)
-    return supervisor, force_faults
+    end, force_faults = supervisor.GetOutputPort("force"), None
+    if has_faults(scenario, FORCE_KINDS):
+        force_faults = builder.AddNamedSystem("force_faults", ForceFaults(
+            scenario.faults, offset=scenario.plant.sample_offset))
+        builder.Connect(end, force_faults.GetInputPort("force"))
+        end = force_faults.GetOutputPort("faulty_force")
+    builder.Connect(end, plant_force_input)
+    return supervisor, force_faults, end
 
 
 def add_actuators(builder, config: ActuatorConfig, plant_input, timing=0.0):
-    """:class:`.actuators.Actuators` -> the plant's actuation input. Returns the actuators
-    (their ``commanded_force`` input is the force path's end; their ``applied_force`` is
-    what the plant receives). ``timing``: :class:`.actuators.PlantTiming`."""
+    """:class:`.actuators.Actuators` -> the plant's actuation input, unless ``config`` is
+    the identity (the paper's assumption: the force path then drives the plant directly;
+    an identity stage would cost the simulator one more system per integrator step).
+    Returns (the actuators or None, the input port the force path's end drives).
+    ``timing``: :class:`.actuators.PlantTiming`."""
+    if config.is_identity:
+        return None, plant_input
     actuators = builder.AddSystem(Actuators(config, timing))
     builder.Connect(actuators.GetOutputPort("applied_force"), plant_input)
-    return actuators
+    return actuators, actuators.GetInputPort("commanded_force")

@@ -673,7 +673,10 @@ SUP_STATIC, SUP_FROZEN_FORCE, SUP_FOLLOW_FORCE, SUP_ENVELOPE, SUP_COULOMB, SUP_V
 SUP_MODEL_SIZE = 36 + 6 + 9 + 18 + 18
 #: Offsets in the supervisor's state (``layout`` argument, supervisor._SLICES' starts).
 (SUPX_Z1, SUPX_Z2, SUPX_RUN, SUPX_INVALID, SUPX_FROZEN, SUPX_SAT, SUPX_RESIDUAL,
- SUPX_FOLLOW, SUPX_F_PREV, SUPX_Q_HIST, SUPX_HIST_SIZE, SUPX_FKFAIL, SUPX_COAST) = range(13)
+ SUPX_FOLLOW, SUPX_F_PREV, SUPX_Q_HIST, SUPX_HIST_SIZE, SUPX_FKFAIL, SUPX_COAST,
+ SUPX_STATUS, SUPX_K) = range(15)
+#: The supervisor's outputs, in its buffer: force (6), status (4), force residual (6).
+SUP_OUTPUT_SIZE = 16
 
 
 @njit
@@ -827,3 +830,32 @@ def supervisor_detect(x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated
         return code
     return _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, layout, limits, legs, model,
                               blamed)
+
+
+@njit
+def supervisor_normal_step(x, z, command, q_hat, qdot_hat, qddot_hat, fk, reference,
+                           saturated, layout, limits, legs, model, blamed, out):
+    """One whole NORMAL-mode sample of supervisor.Supervisor (its ``_python_step`` while
+    nothing trips): ``out = [force, status, force residual, x_next]`` from the read-only
+    state ``x``, with ``force`` the command (the last force if it is not finite). Returns
+    the fault code that tripped (0: none); on a fault ``out`` is not complete and the
+    caller runs the Python step, which starts the stop."""
+    n_y = SUP_OUTPUT_SIZE
+    for i in range(x.size):
+        out[n_y + i] = x[i]
+    xn = out[n_y:]
+    xn[layout[SUPX_K]] += 1.0
+    code = supervisor_detect(xn, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated,
+                             layout, limits, legs, model, blamed)
+    if code:
+        return code
+    fp, status, res = layout[SUPX_F_PREV], layout[SUPX_STATUS], layout[SUPX_RESIDUAL]
+    finite = _max_abs(command) < math.inf
+    for i in range(6):
+        f = command[i] if finite else xn[fp + i]
+        xn[fp + i] = f
+        out[i] = f
+        out[10 + i] = xn[res + i]
+    for i in range(4):
+        out[6 + i] = xn[status + i]
+    return 0

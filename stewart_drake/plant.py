@@ -219,7 +219,8 @@ class PlatformTruth(LeafSystem):
             self._iv_leg.astype(np.int64), self._iq_u.astype(np.int64),
             np.ascontiguousarray(self._R0), np.ascontiguousarray(self._g.base_points),
             np.ascontiguousarray(self._g.top_points), float(self._g.home_length))
-        self.DeclareVectorInputPort("plant_state", nq + platform.plant.num_velocities())
+        self._state = self.DeclareVectorInputPort("plant_state",
+                                                  nq + platform.plant.num_velocities())
         self._cache = self.DeclareCacheEntry(
             "truth", ValueProducer(allocate=AbstractValue.Make(np.zeros(30)).Clone,
                                    calc=self._calc_all),
@@ -231,7 +232,8 @@ class PlatformTruth(LeafSystem):
                 prerequisites_of_calc={self._cache.ticket()})
 
     def _calc_all(self, context, value):
-        value.set_value(self.evaluate(self.get_input_port(0).Eval(context)))
+        # in place, into this context's own array (a context's Clone deep-copies it)
+        kernels.truth(self._state.Eval(context), *self._kernel_args, value.get_value())
 
     def evaluate(self, x) -> np.ndarray:
         """The five outputs (30,) for a plant state vector ``x`` (one compiled call,

@@ -136,12 +136,13 @@ class _SampleAndHoldSensor(LeafSystem):
             self._digitise(self._true_value(context)))
 
     def _sample(self, context, discrete_state) -> None:
-        k = int(context.get_discrete_state(self._counter_index).GetAtIndex(0))
-        reading = np.empty(self._size)
+        counter = discrete_state.get_mutable_vector(self._counter_index).get_mutable_value()
+        k = int(counter[0])
+        # the reading straight into the held state (a view of it: no copy)
         kernels.digitise(np.asarray(self._true_value(context), dtype=float),
-                         self._noise[k % NOISE_TABLE_LENGTH], *self._digitiser, reading)
-        discrete_state.get_mutable_vector(self._held_index).SetFromVector(reading)
-        discrete_state.get_mutable_vector(self._counter_index).SetAtIndex(0, k + 1)
+                         self._noise[k % NOISE_TABLE_LENGTH], *self._digitiser,
+                         discrete_state.get_mutable_vector(self._held_index).get_mutable_value())
+        counter[0] = k + 1
 
     def _true_value(self, context) -> np.ndarray:
         raise NotImplementedError
@@ -180,7 +181,7 @@ class LengthSensor(_SampleAndHoldSensor):
             float(reference_length), 1.0 + np.asarray(c.scale_errors, dtype=float),
             np.asarray(c.zero_offsets, dtype=float) + np.asarray(c.biases, dtype=float))
         self._digitiser = (float(self._resolution), -math.inf, math.inf)  # step, code range
-        self.DeclareVectorInputPort("true_lengths", 6)
+        self._lengths = self.DeclareVectorInputPort("true_lengths", 6)
         self._declare_sensor("measured_lengths", 6, self.config.period,
                              self.config.noise_std, self.config.seed,
                              np.zeros(6) if initial_lengths is None else initial_lengths,
@@ -192,7 +193,7 @@ class LengthSensor(_SampleAndHoldSensor):
         self.set_held_value(context, lengths)
 
     def _true_value(self, context) -> np.ndarray:
-        lengths = self.get_input_port(0).Eval(context)
+        lengths = self._lengths.Eval(context)
         if self._calibration is None:
             return lengths
         reference, scale, offset = self._calibration

@@ -62,7 +62,7 @@ from .gains import leg_gravity, leg_mass_matrix
 from .geometry import PlatformGeometry
 from .kinematics import fast_kinematics, jacobian
 from .nominal_model import NominalPlateModel
-from .sampled import SAMPLE_PERIOD, SampledSystem
+from .sampled import SAMPLE_PERIOD, SampledSystem, wraps_step_into
 
 #: Fault codes (1-based; 0: none), in the order the detectors run.
 FAULTS = ("encoder_not_finite", "encoder_out_of_stroke", "encoder_jump", "encoder_frozen",
@@ -292,6 +292,11 @@ class Supervisor(SampledSystem):
         self._sat_samples = max(1, int(round(config.max_saturation_time / period)))
         self._coast_samples = max(1, int(round(config.max_coast_time / period)))
         self._kernel_args = self._kernel_arguments()
+        self._kernel_ports = [self._ports[name] for name in (
+            "measured_lengths", "force", "q_hat", "qdot_hat", "qddot_hat", "fk_status",
+            "reference", "saturated")]
+        self._blamed = np.zeros(6, dtype=np.bool_)
+        assert self._output_size == kernels.SUP_OUTPUT_SIZE
         #: The running loop's detectors: the numba kernel (False: the numpy reference).
         self.use_kernel = kernels.COMPILED
 
@@ -412,7 +417,7 @@ class Supervisor(SampledSystem):
         layout = np.array([S["z1"].start, S["z2"].start, S["finite_run"].start,
                            S["invalid"].start, S["frozen"].start, S["sat"].start,
                            S["residual"].start, S["follow"].start, S["f_prev"].start,
-                           S["q_hist"].start, 6 * PRIOR_DELAY, _FKFAIL, _COAST],
+                           S["q_hist"].start, 6 * PRIOR_DELAY, _FKFAIL, _COAST, _MODE, _K],
                           dtype=np.int64)
         limits = np.array([cfg.max_invalid_samples, self._lo, self._hi, lim.jump_limit,
                            cfg.frozen_samples, cfg.closure_residual, cfg.max_fk_failures,
@@ -527,8 +532,27 @@ class Supervisor(SampledSystem):
         return np.clip(force, -lim.force_limit, lim.force_limit)
 
     # -- SampledSystem ------------------------------------------------------------------
+    def _step_into(self, context, x, out):
+        """``out = [force, status, force residual, x_next]``: in NORMAL mode one compiled
+        call (kernels.supervisor_normal_step) while nothing trips, else
+        :meth:`_python_step` (the stop, a disabled supervisor, the numpy reference)."""
+        if self.use_kernel and self.config.enabled and x[_MODE] == NORMAL:
+            code = kernels.supervisor_normal_step(
+                x, *[port.Eval(context) for port in self._kernel_ports],
+                *self._kernel_args, self._blamed, out)
+            if not code:
+                return
+        x_next, y = self._python_step(context, np.array(x))
+        out[:kernels.SUP_OUTPUT_SIZE] = y
+        out[kernels.SUP_OUTPUT_SIZE:] = x_next
+
+    @wraps_step_into
     def _step(self, context, x):
-        # x: a fresh copy of the committed state (SampledSystem), updated in place
+        return self._step_from_buffer(context, x)
+
+    def _python_step(self, context, x):
+        """``(x_next, y)`` of one sample in Python (the detectors by the kernel or, with
+        ``use_kernel`` False, by :meth:`_detect`); ``x`` a copy, updated in place."""
         p = self._ports
         z = p["measured_lengths"].Eval(context)
         command = p["force"].Eval(context)
