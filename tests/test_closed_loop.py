@@ -13,8 +13,10 @@ import pytest
 
 import stewart_drake.closed_loop as closed_loop_module
 import stewart_drake.runner as runner_module
+from stewart_drake.actuators import ActuatorConfig
 from stewart_drake.commands import CommandConfig, Sinusoid, four_axis_command
 from stewart_drake.errors import ConfigurationError
+from stewart_drake.faults import FaultConfig
 from stewart_drake.gains import ControllerConfig
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.kinematics import inverse_kinematics
@@ -296,3 +298,41 @@ controller:
 """
     with pytest.raises(ConfigurationError, match=r"controller\.robust\.eps2 = -1\.0"):
         load_scenario(text=text)
+
+
+def test_identity_stages_are_left_out_and_change_nothing(monkeypatch):
+    """Without faults of their kind the fault stages, and with ideal drives the actuators,
+    are not in the diagram (issue 7: each would cost a Python call per sample and the
+    simulator's bookkeeping per step). Built in, with faults that start only at 0.27 s
+    and the actuators' identity PassThrough, they change no logged sample before then."""
+    start = 0.27
+
+    def run(faults=()):
+        scenario = Scenario(duration=0.3, command=four_axis_command(fade_in=1.0),
+                            faults=list(faults))
+        scenario.logging.metrics_start = 0.0
+        result = run_scenario(scenario)
+        assert result.ok, result.message
+        return result, {s.get_name() for s in result.loop.diagram.GetSystems()}
+
+    stages = {"encoder_faults", "force_faults", "actuators"}
+    lean, names = run()
+    assert not names & stages
+    loop = lean.loop
+    assert loop.encoder_faults is None and loop.force_faults is None
+    assert loop.actuators is None
+    monkeypatch.setattr(ActuatorConfig, "is_identity", property(lambda self: False))
+    full, names = run([FaultConfig(kind="bias", start=start, magnitude=1e-3),
+                       FaultConfig(kind="force_scale", start=start, magnitude=0.5)])
+    assert stages <= names
+    # (a fault stage's sample counter runs one sample ahead in a simulation, whose first
+    # periodic update is at t = 0: a fault of start s shows from s - 3 ms; see issue 7's
+    # note)
+    before = lean.logs["time"] < start - 0.003 - 1e-9
+    assert before.sum() == 89
+    for name, signal in lean.logs.items():
+        np.testing.assert_array_equal(signal[before], full.logs[name][before], err_msg=name)
+    # and the faults do act once started: the stages are wired in
+    after = ~before
+    assert np.abs(full.logs["encoder_readings"][after]
+                  - lean.logs["encoder_readings"][after]).max() > 0.5e-3

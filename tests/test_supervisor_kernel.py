@@ -140,3 +140,35 @@ def test_the_running_loop_uses_the_kernel_and_matches_the_reference(monkeypatch)
     residual = ref.logs["force_residual"]
     assert np.abs(residual).max() > 1.0
     np.testing.assert_allclose(fast.logs["force_residual"], residual, rtol=0, atol=1e-9)
+
+
+def test_normal_samples_take_the_one_call_path(monkeypatch):
+    """While nothing trips, every sample of the running loop is one compiled call
+    (kernels.supervisor_normal_step) and the Python step never runs; the first fault hands
+    the sample to the Python step, which starts the stop."""
+    calls = {"kernel": 0, "python": 0}
+    kernel, python_step = kernels.supervisor_normal_step, Supervisor._python_step
+
+    def counted_kernel(*args):
+        calls["kernel"] += 1
+        return kernel(*args)
+
+    def counted_python(self, context, x):
+        calls["python"] += 1
+        return python_step(self, context, x)
+
+    monkeypatch.setattr(kernels, "supervisor_normal_step", counted_kernel)
+    monkeypatch.setattr(Supervisor, "_python_step", counted_python)
+    scenario = load_paper_scenario("four_axis")
+    scenario.duration, scenario.logging.metrics_start = 0.15, 0.0
+    result = run_scenario(scenario)
+    assert result.ok, result.message
+    assert calls["python"] == 0
+    assert calls["kernel"] >= 50  # one per sample of the 0.15 s run
+    stepper = pair()[0]
+    stepper.step(**nominal(0, np.zeros(6)))
+    calls.update(kernel=0, python=0)
+    out_of_stroke = L_HOME + np.where(np.arange(6) == 2, 0.5, 0.0)
+    tripped = stepper.step(**nominal(1, np.zeros(6), measured_lengths=out_of_stroke))
+    assert tripped["status"][1] > 0
+    assert calls == {"kernel": 1, "python": 1}
