@@ -7,6 +7,12 @@
   the code the compiled kernels replaced, in the SampledSystem mechanism of that time (a
   cache entry holding a new ``(x_next, y)`` tuple per sample, read by ``CacheEntry.Eval``).
 
+The diagram's composition is today's in both loops: the supervisor (issue 9, after issue 7
+was filed) with its compiled NORMAL step, and no identity stages (the fault stages and the
+ideal actuators are left out of a scenario without faults or drive errors since session 4).
+What the baseline rebuilds is what issue 7 changed: the closure, the integrator and the
+stages that existed when it was filed.
+
 ``with baseline_stages(): run(baseline_scenario(scenario))`` runs it.
 """
 
