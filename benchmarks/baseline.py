@@ -64,8 +64,8 @@ def _controller_step(self, context, x):
     return self.reference_step(context, x)
 
 
-def _truth_evaluate(self, x):
-    return self.reference_evaluate(x)
+def _truth_calc_all(self, context, value):
+    value.set_value(self.reference_evaluate(self.get_input_port(0).Eval(context)))
 
 
 def _gyro_true_value(self, context):
@@ -112,7 +112,7 @@ def baseline_stages():
                (SampledSystem, "_calc_step_cache", _calc_tuple),
                (SampledSystem, "_commit", _commit_tuple),
                (SampledSystem, "_declare_sampled_output", _declare_tuple_output),
-               (PlatformTruth, "evaluate", _truth_evaluate),
+               (PlatformTruth, "_calc_all", _truth_calc_all),
                (RateGyro, "_true_value", _gyro_true_value)]
     saved = [(cls, name, cls.__dict__[name]) for cls, name, _ in patches]
     try:
