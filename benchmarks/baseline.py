@@ -103,6 +103,11 @@ def _declare_tuple_output(self, name, size):
         name, size, calc, prerequisites_of_calc={self._step_cache.ticket()})
 
 
+def _declare_tuple_outputs(self, outputs):
+    for name, size in outputs:  # one port each, no sampled.BLOCK (the logger reads each)
+        _declare_tuple_output(self, name, size)
+
+
 @contextlib.contextmanager
 def baseline_stages():
     """Inside: every stage built or run uses its numpy step (the pre-issue-7 code)."""
@@ -112,6 +117,7 @@ def baseline_stages():
                (SampledSystem, "_calc_step_cache", _calc_tuple),
                (SampledSystem, "_commit", _commit_tuple),
                (SampledSystem, "_declare_sampled_output", _declare_tuple_output),
+               (SampledSystem, "_declare_sampled_outputs", _declare_tuple_outputs),
                (PlatformTruth, "_calc_all", _truth_calc_all),
                (RateGyro, "_true_value", _gyro_true_value)]
     saved = [(cls, name, cls.__dict__[name]) for cls, name, _ in patches]

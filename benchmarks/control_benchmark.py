@@ -11,8 +11,9 @@
    ``EvalUniquePeriodicDiscreteUpdate`` (not timed), so the warm starts and trackers see
    what they saw in the loop. The mean wall time of one update is reported in us.
 3. The same realtime factor for PIDFFC.
-4. (issue 7) In the same run, interleaved with the RNTC runs (``--repeats`` times each,
-   the best kept, the machine being shared): ``baseline_realtime_factor``, the closed loop
+4. (issue 7) In the same run, the three advanced in interleaved 0.09 s chunks (so a drift
+   of the shared machine's speed falls on all three alike; ``--repeats`` times, the best
+   kept): ``baseline_realtime_factor``, the closed loop
    as it was before issue 7 (1e7 / 3e6 N/m closure, semi-explicit Euler at 0.5 ms, the
    numpy stages: benchmarks/baseline.py); ``speedup`` = closed loop / baseline;
    ``plant_only_realtime_factor``, the default plant under constant forces (its static
@@ -27,6 +28,7 @@ Targets: issue 3 ``estimator_us + controller_us <= 200``; issue 7 with the stiff
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import platform
 import time
@@ -69,34 +71,60 @@ def counts(simulator, duration: float) -> dict:
             "discrete_updates_per_s": simulator.get_num_discrete_updates() / duration}
 
 
-def timed_closed_loop(scenario: Scenario, per_step_monitor: bool = False) -> dict:
-    """``run_scenario``'s simulation (same diagram, monitor, 0.1 s chunks), timed, with
-    the simulator's counts. ``per_step_monitor``: the divergence check as a Simulator
-    monitor called at every integrator step, as before issue 7."""
-    loop = build_closed_loop(scenario)
-    simulator = Simulator(loop.diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
-    context = simulator.get_mutable_context()
-    loop.initialize(context)
+class TimedRun:
+    """A simulation advanced chunk by chunk (``PROGRESS_INTERVAL``, as ``run_scenario``
+    does), its wall and CPU time summed over the chunks; ``patches``: a context manager
+    entered around each chunk (the baseline's stages)."""
+
+    def __init__(self, simulator, duration: float, advance, patches=contextlib.nullcontext):
+        self.simulator, self.duration, self.advance = simulator, duration, advance
+        self.patches = patches
+        self.wall = self.cpu = 0.0
+        self.time = None  # not yet initialised
+
+    def chunk(self) -> None:
+        with self.patches():
+            start, cpu = time.perf_counter(), time.process_time()
+            if self.time is None:
+                self.simulator.Initialize()
+                self.time = 0.0
+            self.time = min(self.duration, self.time + PROGRESS_INTERVAL)
+            self.advance(self.time)
+            self.wall += time.perf_counter() - start
+            self.cpu += time.process_time() - cpu
+
+    @property
+    def done(self) -> bool:
+        return self.time is not None and self.time >= self.duration
+
+    def result(self) -> dict:
+        return {"realtime_factor": self.duration / self.wall, "wall_s": self.wall,
+                "cpu_realtime_factor": self.duration / self.cpu,
+                **counts(self.simulator, self.duration)}
+
+
+def closed_loop_run(scenario: Scenario, per_step_monitor: bool = False,
+                    patches=contextlib.nullcontext) -> TimedRun:
+    """``run_scenario``'s simulation (same diagram, monitor, 0.09 s chunks), built inside
+    ``patches``. ``per_step_monitor``: the divergence check as a Simulator monitor called at
+    every integrator step, as before issue 7."""
+    with patches():
+        loop = build_closed_loop(scenario)
+        simulator = Simulator(loop.diagram)
+        ApplySimulatorConfig(scenario.simulator, simulator)
+        context = simulator.get_mutable_context()
+        loop.initialize(context)
     monitor = _divergence_monitor(loop, [])
     if per_step_monitor:
         simulator.set_monitor(monitor)
-    start, cpu = time.perf_counter(), time.process_time()
-    simulator.Initialize()
-    t = 0.0
-    while t < scenario.duration:
-        t = min(scenario.duration, t + PROGRESS_INTERVAL)
-        if per_step_monitor:
-            simulator.AdvanceTo(t)
-        else:
+        advance = simulator.AdvanceTo
+    else:
+        def advance(t):
             advance_monitored(simulator, t, monitor)
-    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
-    return {"realtime_factor": scenario.duration / wall, "wall_s": wall,
-            "cpu_realtime_factor": scenario.duration / cpu,
-            **counts(simulator, scenario.duration)}
+    return TimedRun(simulator, scenario.duration, advance, patches)
 
 
-def plant_only(duration: float) -> dict:
+def plant_only_run(duration: float) -> TimedRun:
     """The default plant under its static-balance forces, no Python system in the loop."""
     scenario = Scenario()
     diagram, platform = build_platform_diagram(scenario.geometry, scenario.plant)
@@ -106,24 +134,24 @@ def plant_only(duration: float) -> dict:
     plant_context = platform.plant.GetMyMutableContextFromRoot(context)
     forces = platform.static_balance(plant_context, scenario.geometry.home_pose)
     diagram.GetInputPort("cylinder_forces").FixValue(context, forces)
-    start, cpu = time.perf_counter(), time.process_time()
-    simulator.Initialize()
-    simulator.AdvanceTo(duration)
-    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
-    return {"realtime_factor": duration / wall, "wall_s": wall,
-            "cpu_realtime_factor": duration / cpu, **counts(simulator, duration)}
+    return TimedRun(simulator, duration, simulator.AdvanceTo)
 
 
 def speed_comparison(duration: float, repeats: int) -> dict:
-    """Baseline, current closed loop and plant only, interleaved; best of ``repeats``."""
+    """Baseline, current closed loop and plant only, their 0.09 s chunks interleaved (so a
+    drift of the shared machine's speed falls on all three alike); best of ``repeats``."""
     scenario = four_axis_scenario("RNTC", duration)
     runs = {"baseline": [], "closed_loop": [], "plant_only": []}
     for _ in range(repeats):
-        with baseline_stages():
-            runs["baseline"].append(timed_closed_loop(baseline_scenario(scenario),
-                                                      per_step_monitor=True))
-        runs["closed_loop"].append(timed_closed_loop(scenario))
-        runs["plant_only"].append(plant_only(duration))
+        timed = {"baseline": closed_loop_run(baseline_scenario(scenario),
+                                             per_step_monitor=True, patches=baseline_stages),
+                 "closed_loop": closed_loop_run(scenario),
+                 "plant_only": plant_only_run(duration)}
+        while not all(run.done for run in timed.values()):
+            for run in timed.values():
+                run.chunk()
+        for name, run in timed.items():
+            runs[name].append(run.result())
     best = {name: max(r, key=lambda x: x["realtime_factor"]) for name, r in runs.items()}
     closed, base = best["closed_loop"], best["baseline"]
     plant = best["plant_only"]

@@ -29,7 +29,7 @@ from .estimator import PoseEstimator
 from .faults import ENCODER_KINDS, FORCE_KINDS, EncoderFaults, ForceFaults
 from .kinematics import inverse_kinematics
 from .plant import StewartPlatform, add_stewart_platform
-from .sampled import SAMPLE_PERIOD
+from .sampled import BLOCK, SAMPLE_PERIOD
 from .scenarios import Scenario
 from .sensors import LengthSensor, RateGyro
 from .supervisor import Supervisor, limits_for_scenario
@@ -81,7 +81,7 @@ class ClosedLoop:
     force_faults: ForceFaults = None
     actuators: Actuators = None
     loggers: dict = field(default_factory=dict)
-    log_sizes: dict = field(default_factory=dict)  # logged signal -> its size
+    log_columns: dict = field(default_factory=dict)  # logged signal -> (start, stop) in the log
     visualizer: object = None  # MeshcatVisualizer, when built with a Meshcat
     meshcat: object = None
     continuous_parts: tuple = ("truth",)  # logged parts whose outputs are not held samples
@@ -126,14 +126,12 @@ class ClosedLoop:
         data = log.data().T
         rows = max(len(data) - 1, 1)
         out = {"time": log.sample_times()[:rows].copy()}
-        start = 0
         # With a discrete plant the stages sample ahead of the grid (sample_offset) and the
         # logger at t_k already sees what they committed for t_k: no shift.
         shift = self.sample_offset == 0.0
-        for name, (part, port) in LOGGED.items():
-            size = self.log_sizes[name]
-            signal = data[:, start:start + size]
-            start += size
+        for name, (part, _) in LOGGED.items():
+            start, stop = self.log_columns[name]
+            signal = data[:, start:stop]
             held = part not in self.continuous_parts
             out[name] = (signal[1:rows + 1] if shift and held and len(data) > 1
                          else signal[:rows]).copy()
@@ -192,15 +190,13 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
                  else actuators.GetOutputPort("applied_force"))
     # One logger for everything (a Multiplexer in front): every extra logger would cost
     # the simulator per integrator step, not per sample.
-    ports = [named[part] if port is None else parts[part].GetOutputPort(port)
-             for part, port in LOGGED.values()]
+    ports, log_columns = log_sources(parts, named)
     mux = builder.AddNamedSystem("log_mux", Multiplexer([p.size() for p in ports]))
     for i, port in enumerate(ports):
         builder.Connect(port, mux.get_input_port(i))
     logger = LogVectorOutput(mux.get_output_port(0), builder, scenario.logging.period)
     logger.set_name("logger")
     loggers = {"all": logger}
-    log_sizes = {name: port.size() for name, port in zip(LOGGED, ports)}
     visualizer = None
     if meshcat is not None:
         visualizer = add_visualizer(builder, platform.scene_graph, meshcat)
@@ -210,8 +206,35 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     return ClosedLoop(scenario, diagram, platform, command, sensor, gyro, estimator,
                       controller, traj, supervisor=supervisor, encoder_faults=encoder_faults,
                       force_faults=force_faults, actuators=actuators, loggers=loggers,
-                      log_sizes=log_sizes, visualizer=visualizer, meshcat=meshcat,
+                      log_columns=log_columns, visualizer=visualizer, meshcat=meshcat,
                       continuous_parts=continuous, sample_offset=offset)
+
+
+def log_sources(parts: dict, named: dict) -> tuple[list, dict]:
+    """The output ports the logger reads, and each logged signal's columns in the log.
+
+    A signal of a part with a :data:`.sampled.BLOCK` output (the estimator, the paper's
+    controllers, the supervisor, the truth) is a slice of that one vector: the logger then
+    costs one Python call per stage and sample instead of one per signal. ``named``: the
+    ports of the ``(part, None)`` entries of :data:`LOGGED`.
+    """
+    ports, column, keys, columns = [], 0, {}, {}
+    for signal, (part, port) in LOGGED.items():
+        system = parts.get(part)
+        if port is None:
+            source, (start, stop) = named[part], (0, named[part].size())
+        elif system.HasOutputPort(BLOCK) and hasattr(system, "output_slice"):
+            source, (start, stop) = system.GetOutputPort(BLOCK), system.output_slice(port)
+        else:
+            source = system.GetOutputPort(port)
+            start, stop = 0, source.size()
+        key = (source.get_system().get_name(), source.get_index())
+        if key not in keys:
+            keys[key] = column
+            ports.append(source)
+            column += source.size()
+        columns[signal] = (keys[key] + start, keys[key] + stop)
+    return ports, columns
 
 
 def has_faults(scenario: Scenario, kinds) -> bool:

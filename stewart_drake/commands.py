@@ -201,13 +201,18 @@ class Trajectory:
         return q, qd, qdd
 
     def reference_vector(self, t: float) -> np.ndarray:
-        """``[q_d, qdot_d, qddot_d](t)`` (18,) for one time: the command source's call
+        """``[q_d, qdot_d, qddot_d](t)`` (18,) for one time."""
+        out = np.empty(18)
+        self.reference_into(t, out)
+        return out
+
+    def reference_into(self, t: float, out: np.ndarray) -> None:
+        """:meth:`reference_vector` written into ``out`` (18,): the command source's call
         (one compiled call without a pose table, kernels.sinusoid_reference)."""
         if self._spline is not None:
-            return np.concatenate(self.evaluate(float(t)))
-        out = np.empty(18)
-        kernels.sinusoid_reference(float(t), *self._kernel_args, out)
-        return out
+            out[:] = np.concatenate(self.evaluate(float(t)))
+        else:
+            kernels.sinusoid_reference(float(t), *self._kernel_args, out)
 
     def _evaluate_sinusoids_at(self, t: float):
         """The same as the array path for one time and no CSV table, in plain floats: the
@@ -315,5 +320,7 @@ class TaskSpaceCommand(LeafSystem):
         return self.trajectory.reference_vector(t)
 
     def _sample(self, context, discrete_state) -> None:
-        discrete_state.get_mutable_vector(self._state).SetFromVector(
-            self._reference(context.get_time() + self.lead))
+        # straight into the held state (a view of it)
+        self.trajectory.reference_into(context.get_time() + self.lead,
+                                       discrete_state.get_mutable_vector(
+                                           self._state).get_mutable_value())

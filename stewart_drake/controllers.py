@@ -92,8 +92,7 @@ class ForceController(SampledSystem):
         self._reference = self.DeclareVectorInputPort("reference", 18)
         self._extra_size = int(extra_state_size)
         self._declare_sampled_state(np.zeros(6 + self._extra_size))
-        for name, size in OUTPUTS:
-            self._declare_sampled_output(name, size)
+        self._declare_sampled_outputs(OUTPUTS)
 
     # -- shared pieces ----------------------------------------------------------------
     def jacobian(self, q: np.ndarray) -> np.ndarray:

@@ -92,8 +92,7 @@ class PoseEstimator(SampledSystem):
             config.fk_max_iterations)
         self._declare_sampled_state(self.rest_state(
             geometry.home_pose if initial_pose is None else initial_pose))
-        for name, size in OUTPUTS:
-            self._declare_sampled_output(name, size)
+        self._declare_sampled_outputs(OUTPUTS)
 
     # -- state --------------------------------------------------------------------------
     def rest_state(self, q0) -> np.ndarray:

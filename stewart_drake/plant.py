@@ -55,7 +55,7 @@ from .model import (
     model_sdf,
 )
 from .plant_errors import CalibrationErrors, ModelErrors
-from .sampled import SAMPLE_PERIOD
+from .sampled import BLOCK, SAMPLE_PERIOD
 
 
 @dataclass
@@ -230,6 +230,16 @@ class PlatformTruth(LeafSystem):
                 name, 6, lambda context, output, k=k: output.SetFromVector(
                     self._cache.Eval(context)[6 * k:6 * k + 6]),
                 prerequisites_of_calc={self._cache.ticket()})
+        # all five in one vector (sampled.BLOCK), for the logger
+        self.DeclareVectorOutputPort(
+            BLOCK, 6 * len(TRUTH_OUTPUTS),
+            lambda context, output: output.SetFromVector(self._cache.Eval(context)),
+            prerequisites_of_calc={self._cache.ticket()})
+
+    def output_slice(self, name: str) -> tuple[int, int]:
+        """``(start, stop)`` of output ``name`` in ``BLOCK``."""
+        k = TRUTH_OUTPUTS.index(name)
+        return 6 * k, 6 * k + 6
 
     def _calc_all(self, context, value):
         # in place, into this context's own array (a context's Clone deep-copies it)

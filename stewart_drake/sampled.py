@@ -21,6 +21,9 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 #: The paper's sampling time (Sec. 4).
 SAMPLE_PERIOD = 0.003
+#: Name of the output that holds all of a stage's outputs in one vector (a stage declared
+#: with :meth:`SampledSystem._declare_sampled_outputs`, and PlatformTruth).
+BLOCK = "all_outputs"
 
 
 def wraps_step_into(function):
@@ -63,6 +66,7 @@ class SampledSystem(LeafSystem):
         self._step_cache = None
         self._single_group = None  # the state is the only discrete group (set at first use)
         self._runs_step = True  # _step, not _step_into (set by _declare_sampled_state)
+        self._output_slices = {}  # output name -> (start, stop) in y
 
     # -- declaration helpers ----------------------------------------------------------
     def _declare_sampled_state(self, x0) -> None:
@@ -79,10 +83,29 @@ class SampledSystem(LeafSystem):
             prerequisites_of_calc={self.xd_ticket(), self.all_input_ports_ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._commit)
 
+    def _declare_sampled_outputs(self, outputs) -> None:
+        """Declare each ``(name, size)`` of ``outputs`` (:meth:`_declare_sampled_output`)
+        and then :data:`BLOCK`, all of them in one vector: what the logger reads, one
+        call per sample for the whole stage instead of one per port."""
+        for name, size in outputs:
+            self._declare_sampled_output(name, size)
+        n, step = self._output_size, self._step_cache
+
+        def calc(context, output):
+            output.SetFromVector(step.EvalAbstract(context).get_value()[:n])
+
+        self.DeclareVectorOutputPort(BLOCK, n, calc,
+                                     prerequisites_of_calc={step.ticket()})
+
+    def output_slice(self, name: str) -> tuple[int, int]:
+        """``(start, stop)`` of output ``name`` in :data:`BLOCK`."""
+        return self._output_slices[name]
+
     def _declare_sampled_output(self, name: str, size: int):
         start = self._output_size
         self._output_size += size
         stop = self._output_size
+        self._output_slices[name] = (start, stop)
         step = self._step_cache
 
         def calc(context, output):
@@ -102,9 +125,9 @@ class SampledSystem(LeafSystem):
         if self._single_group is None:
             self._single_group = self.num_discrete_state_groups() == 1
         if self._single_group:
-            x = context.get_discrete_state_vector().value()
+            x = context.get_discrete_state_vector().get_value()
         else:
-            x = context.get_discrete_state(self._state_index).value()
+            x = context.get_discrete_state(self._state_index).get_value()
         if self._runs_step:
             SampledSystem._step_into(self, context, x, abstract_value.get_value())
         else:

@@ -278,9 +278,7 @@ class Supervisor(SampledSystem):
         x0[_SLICES["q_est"]] = q0
         x0[_SLICES["q_hist"]] = np.tile(q0, PRIOR_DELAY)
         self._declare_sampled_state(x0)
-        self._declare_sampled_output("force", 6)
-        self._declare_sampled_output("status", 4)
-        self._declare_sampled_output("force_residual", 6)
+        self._declare_sampled_outputs((("force", 6), ("status", 4), ("force_residual", 6)))
         lim = self.limits
         self._lo = lim.stroke[0] - lim.stroke_margin
         self._hi = lim.stroke[1] + lim.stroke_margin
@@ -537,8 +535,10 @@ class Supervisor(SampledSystem):
         call (kernels.supervisor_normal_step) while nothing trips, else
         :meth:`_python_step` (the stop, a disabled supervisor, the numpy reference)."""
         if self.use_kernel and self.config.enabled and x[_MODE] == NORMAL:
+            z, f, q, qd, qdd, fk, ref, sat = self._kernel_ports
             code = kernels.supervisor_normal_step(
-                x, *[port.Eval(context) for port in self._kernel_ports],
+                x, z.Eval(context), f.Eval(context), q.Eval(context), qd.Eval(context),
+                qdd.Eval(context), fk.Eval(context), ref.Eval(context), sat.Eval(context),
                 *self._kernel_args, self._blamed, out)
             if not code:
                 return

@@ -20,6 +20,7 @@ from stewart_drake.gains import (
 from stewart_drake.geometry import PlatformGeometry
 from stewart_drake.kinematics import inverse_kinematics, jacobian
 from stewart_drake.nominal_model import NominalPlateModel
+from stewart_drake.sampled import BLOCK
 
 GEOMETRY = PlatformGeometry()
 HOME = GEOMETRY.home_pose
@@ -272,8 +273,20 @@ def test_all_four_have_the_same_ports():
         system, _ = build(kind)
         sizes = {system.get_output_port(i).get_name(): system.get_output_port(i).size()
                  for i in range(system.num_output_ports())}
-        assert sizes == OUTPUT_SIZES
+        assert sizes == {**OUTPUT_SIZES, BLOCK: sum(OUTPUT_SIZES.values())}
         assert system.GetInputPort("reference").size() == 18
+
+
+def test_the_output_block_is_every_output_in_order():
+    """BLOCK (what the logger reads) holds each output at its output_slice."""
+    for kind in ("RNTC", "NCFFC"):
+        system, context = build(kind)
+        out = evaluate(system, context, task_inputs())
+        block = system.GetOutputPort(BLOCK).Eval(context)
+        for name in OUTPUT_SIZES:
+            start, stop = system.output_slice(name)
+            np.testing.assert_array_equal(block[start:stop], out[name], err_msg=name)
+        assert sorted(system.output_slice(n) for n in OUTPUT_SIZES)[-1][1] == block.size
 
 
 # -- closed loop on the nominal model ---------------------------------------------------
