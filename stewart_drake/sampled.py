@@ -64,7 +64,6 @@ class SampledSystem(LeafSystem):
         self._state_size = 0
         self._state_index = None
         self._step_cache = None
-        self._single_group = None  # the state is the only discrete group (set at first use)
         self._runs_step = True  # _step, not _step_into (set by _declare_sampled_state)
         self._output_slices = {}  # output name -> (start, stop) in y
 
@@ -82,6 +81,8 @@ class SampledSystem(LeafSystem):
                                          calc=self._calc_step_cache),
             prerequisites_of_calc={self.xd_ticket(), self.all_input_ports_ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._commit)
+        self._start_index = self.DeclareDiscreteState(1)  # 1: no sample committed yet
+        self.DeclareInitializationDiscreteUpdateEvent(self._mark_start)
 
     def _declare_sampled_outputs(self, outputs) -> None:
         """Declare each ``(name, size)`` of ``outputs`` (:meth:`_declare_sampled_output`)
@@ -122,18 +123,26 @@ class SampledSystem(LeafSystem):
         return AbstractValue.Make(np.zeros(self._output_size + self._state_size))
 
     def _calc_step_cache(self, context, abstract_value) -> None:
-        if self._single_group is None:
-            self._single_group = self.num_discrete_state_groups() == 1
-        if self._single_group:
-            x = context.get_discrete_state_vector().get_value()
-        else:
-            x = context.get_discrete_state(self._state_index).get_value()
+        x = context.get_discrete_state(self._state_index).get_value()
         if self._runs_step:
             SampledSystem._step_into(self, context, x, abstract_value.get_value())
         else:
             self._step_into(context, x, abstract_value.get_value())
 
+    def _mark_start(self, context, discrete_state) -> None:
+        discrete_state.get_mutable_vector(self._start_index).SetAtIndex(0, 1.0)
+
     def _commit(self, context, discrete_state) -> None:
+        # The sample of t_k is committed at t_{k+1}. Drake's Simulator also runs the
+        # periodic update due at the start time, right after Simulator.Initialize (which
+        # raised the start flag): a commit there would be a sample taken before the first
+        # one, so that update only lowers the flag. (With a sample offset the first update
+        # is at the offset, after the first sample; stepping a stage by hand, without
+        # Initialize, every update commits.)
+        if context.get_time() == 0.0 and context.get_discrete_state(
+                self._start_index).GetAtIndex(0) > 0.5:
+            discrete_state.get_mutable_vector(self._start_index).SetAtIndex(0, 0.0)
+            return
         discrete_state.set_value(
             self._state_index,
             self._step_cache.EvalAbstract(context).get_value()[self._output_size:])

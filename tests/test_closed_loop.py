@@ -325,11 +325,8 @@ def test_identity_stages_are_left_out_and_change_nothing(monkeypatch):
     full, names = run([FaultConfig(kind="bias", start=start, magnitude=1e-3),
                        FaultConfig(kind="force_scale", start=start, magnitude=0.5)])
     assert stages <= names
-    # (a fault stage's sample counter runs one sample ahead in a simulation, whose first
-    # periodic update is at t = 0: a fault of start s shows from s - 3 ms; see issue 7's
-    # note)
-    before = lean.logs["time"] < start - 0.003 - 1e-9
-    assert before.sum() == 89
+    before = lean.logs["time"] < start - 1e-9
+    assert before.sum() == 90
     for name, signal in lean.logs.items():
         np.testing.assert_array_equal(signal[before], full.logs[name][before], err_msg=name)
     # and the faults do act once started: the stages are wired in

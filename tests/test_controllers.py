@@ -174,7 +174,7 @@ def test_pid_integral_accumulates_T_e_per_step():
     evaluate(system, context, inputs)
     for step in range(1, 4):
         update = system.EvalUniquePeriodicDiscreteUpdate(context)
-        context.SetDiscreteState(update.get_vector(0).CopyToVector())
+        context.SetDiscreteState(update)
         np.testing.assert_allclose(system.get_state(context)[6:12], step * T * e, rtol=1e-12)
     force = evaluate(system, context, inputs)["force"]
     np.testing.assert_allclose(force, 267.0 * (100.0 * e + 800.0 * 3 * T * e), rtol=1e-9)
@@ -192,7 +192,7 @@ def test_task_space_integral_adds_minus_ki_x_and_accumulates_T_q_tilde():
     q_tilde = Q_HAT - Q_D
     for step in range(1, 4):
         update = system.EvalUniquePeriodicDiscreteUpdate(context)
-        context.SetDiscreteState(update.get_vector(0).CopyToVector())
+        context.SetDiscreteState(update)
         np.testing.assert_allclose(system.get_state(context)[6:12], step * T * q_tilde,
                                    rtol=1e-12)
     force = evaluate(system, context, inputs)["force"]

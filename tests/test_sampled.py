@@ -2,8 +2,11 @@
 stage runs a ``_step`` override instead of its ``_step_into``."""
 
 import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
 
-from stewart_drake.sampled import SampledSystem, wraps_step_into
+from stewart_drake.sampled import SAMPLE_PERIOD, SampledSystem, wraps_step_into
 
 
 class Accumulator(SampledSystem):
@@ -71,3 +74,25 @@ def test_an_overridden_step_is_what_runs():
     step(system, context, [1.0, 1.0])  # x: [0, 0] -> [1, 1]
     np.testing.assert_array_equal(step(system, context, [1.0, 0.0]), [3.0, 2.0, 1.0, 0.0])
     np.testing.assert_array_equal(system.get_state(context), [3.0, 2.0])
+
+
+def test_in_a_simulation_the_sample_of_t_k_is_committed_at_t_k_plus_1():
+    """A counter stage (x_{k+1} = x_k + 1) in a Simulator: while [t_k, t_k+1) it holds k,
+    the samples committed before t_k. Drake also runs the periodic update due at t = 0
+    right after Initialize; it commits nothing (the fault stages and the supervisor time
+    their samples by such a counter: a commit there put them one sample ahead)."""
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource([1.0, 0.0]))
+    counter = builder.AddSystem(Accumulator())
+    builder.Connect(source.get_output_port(), counter.get_input_port(0))
+    simulator = Simulator(builder.Build())
+    context = counter.GetMyContextFromRoot(simulator.get_context())
+    simulator.Initialize()
+    for k in range(4):
+        simulator.AdvanceTo(SAMPLE_PERIOD * (k + 0.5))
+        assert counter.get_state(context)[0] == k
+    # by hand, without Initialize, every update commits (the stages' unit tests)
+    by_hand = Accumulator()
+    hand = by_hand.CreateDefaultContext()
+    step(by_hand, hand, [1.0, 0.0])
+    assert by_hand.get_state(hand)[0] == 1.0
