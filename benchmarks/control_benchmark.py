@@ -9,7 +9,9 @@
    per sample, the inputs are set to the recorded values, the output that triggers the
    cached ``_step`` is evaluated (timed), and the step is committed with
    ``EvalUniquePeriodicDiscreteUpdate`` (not timed), so the warm starts and trackers see
-   what they saw in the loop. The mean wall time of one update is reported in us.
+   what they saw in the loop. The mean wall time of one update is reported in us (each
+   stage replayed ``--repeats`` times, the stages in turn, the replay of the lowest mean
+   kept).
 3. The same realtime factor for PIDFFC.
 4. (issue 7) In the same run, the three advanced in interleaved 0.09 s chunks (so a drift
    of the shared machine's speed falls on all three alike; ``--repeats`` times, the best
@@ -209,12 +211,20 @@ def benchmark(duration: float, repeats: int = 2) -> dict:
     rntc = four_axis_run("RNTC", duration)
     scenario, logs = rntc.scenario, rntc.logs
     q0 = rntc.loop.initial_pose()
-    estimator = PoseEstimator(scenario.geometry, scenario.estimator, initial_pose=q0)
-    est = time_updates(estimator, logs, "q_hat")
-    controllers = {}
+    stages = {"estimator": (PoseEstimator(scenario.geometry, scenario.estimator,
+                                          initial_pose=q0), "q_hat")}
     for kind in CONTROLLER_KINDS:
-        system = make_controller(ControllerConfig(kind=kind), scenario.geometry)
-        controllers[kind] = time_updates(system, logs, "force")
+        stages[kind] = (make_controller(ControllerConfig(kind=kind), scenario.geometry),
+                        "force")
+    # each stage's replay ``repeats`` times, the stages in turn (a slow spell of the shared
+    # machine then falls on every stage alike); the replay of the lowest mean is kept
+    replays = {name: [] for name in stages}
+    for _ in range(repeats):
+        for name, (system, output) in stages.items():
+            replays[name].append(time_updates(system, logs, output))
+    best = {name: min(r, key=lambda x: x["mean_us"]) for name, r in replays.items()}
+    est = best.pop("estimator")
+    controllers = best
     pidffc = four_axis_run("PIDFFC", duration)
     fk = logs["fk_status"]
     return {
