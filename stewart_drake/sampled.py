@@ -47,13 +47,18 @@ class SampledSystem(LeafSystem):
     """Base of a discrete stage whose outputs are ``step(x_k, u_k)``, held for one period.
 
     A subclass declares its input ports, calls :meth:`_declare_sampled_state` once and
-    :meth:`_declare_sampled_output` for each output, and implements either :meth:`_step`,
+    :meth:`_declare_sampled_output` for each output (or :meth:`_declare_sampled_outputs`
+    for all of them and :data:`BLOCK`), and implements either :meth:`_step`,
     which returns ``(x_next, y)``: the state to commit at the next sample and the
     concatenated output vector, or (faster: no allocation) :meth:`_step_into`, which writes
     ``[y, x_next]`` into a buffer the cache owns, and then marks its ``_step`` (if any) with
     :func:`wraps_step_into`. Either must depend only on the discrete state and the inputs.
     A ``_step`` that is not such a wrapper (a subclass's, a patch applied before the stage
     is built) is what runs.
+
+    The discrete state has two groups: the stage's state (:meth:`get_state`,
+    :meth:`set_state`) and a start flag (no commit at the simulation's t = 0, see
+    :meth:`_commit`); ``SetDiscreteState`` takes the DiscreteValues of an update whole.
     """
 
     def __init__(self, period: float = SAMPLE_PERIOD, offset: float = 0.0):
