@@ -87,8 +87,9 @@ def remove_leftovers(out_dir) -> list[Path]:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except FileNotFoundError:
         pass
-    except OSError:  # held: its writer is alive
-        os.close(fd)
+    except OSError:  # held: its writer is alive (or the lock cannot be opened)
+        if fd is not None:
+            os.close(fd)
         return []
     try:
         staging = re.compile(rf"^\.{re.escape(out_dir.name)}\.[A-Za-z0-9_]{{8}}$")
