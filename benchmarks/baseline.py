@@ -10,8 +10,11 @@
 The diagram's composition is today's in both loops: the supervisor (issue 9, after issue 7
 was filed) with its compiled NORMAL step, and no identity stages (the fault stages and the
 ideal actuators are left out of a scenario without faults or drive errors since session 4).
-What the baseline rebuilds is what issue 7 changed: the closure, the integrator and the
-stages that existed when it was filed.
+What the baseline rebuilds is what issue 7 changed: the closure, the integrator, the
+stages that existed when it was filed, their outputs connected port to port (no
+``stage_outputs`` Selector, every signal logged from its own port), and the cylinder force
+element with its scattering ``MatrixGain`` after the law (here after today's element, which
+costs the same: one more system and port evaluation per derivative).
 
 ``with baseline_stages(): run(baseline_scenario(scenario))`` runs it.
 """
@@ -24,7 +27,11 @@ import dataclasses
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import MatrixGain
 
+import stewart_drake.closed_loop as closed_loop_module
+import stewart_drake.plant as plant_module
 from stewart_drake.controllers import (
     ForceController,
 )
@@ -108,6 +115,23 @@ def _declare_tuple_outputs(self, outputs):
         _declare_tuple_output(self, name, size)
 
 
+_force_element = plant_module.build_leg_force_element
+
+
+def _force_element_with_scatter(name, *args, **kwargs):
+    """Today's force element followed by a MatrixGain over the generalized forces."""
+    builder = DiagramBuilder()
+    element = builder.AddSystem(_force_element(f"{name}_law", *args, **kwargs))
+    size = element.get_output_port(0).size()
+    scatter = builder.AddNamedSystem("scatter_forces", MatrixGain(np.eye(size)))
+    builder.Connect(element.get_output_port(0), scatter.get_input_port())
+    builder.ExportInput(element.get_input_port(0), "plant_state")
+    builder.ExportOutput(scatter.get_output_port(), "generalized_force")
+    diagram = builder.Build()
+    diagram.set_name(name)
+    return diagram
+
+
 @contextlib.contextmanager
 def baseline_stages():
     """Inside: every stage built or run uses its numpy step (the pre-issue-7 code)."""
@@ -119,7 +143,9 @@ def baseline_stages():
                (SampledSystem, "_declare_sampled_output", _declare_tuple_output),
                (SampledSystem, "_declare_sampled_outputs", _declare_tuple_outputs),
                (PlatformTruth, "_calc_all", _truth_calc_all),
-               (RateGyro, "_true_value", _gyro_true_value)]
+               (RateGyro, "_true_value", _gyro_true_value),
+               (closed_loop_module, "has_block", lambda system: False),
+               (plant_module, "build_leg_force_element", _force_element_with_scatter)]
     saved = [(cls, name, cls.__dict__[name]) for cls, name, _ in patches]
     try:
         for cls, name, function in patches:

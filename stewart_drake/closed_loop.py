@@ -8,7 +8,9 @@ commanded force) -> Supervisor (supervisor.py) -> ForceFaults -> plant actuation
 ``applied_force``). Each path is wired by one small function below. A fault stage is in
 the diagram only when the scenario injects faults of its kind: without, it would be an
 identity that still costs a Python call per sample and the simulator's bookkeeping of one
-more system per integrator step (issue 7).
+more system per integrator step (issue 7). The outputs of the stages that hold all their
+outputs in one vector (estimator, controller, supervisor, truth) reach their readers through
+one C++ ``Selector``, ``stage_outputs`` (:class:`OutputRouter`).
 
 ``build_closed_loop(scenario)`` assembles it; ``ClosedLoop.initialize(context)`` puts the
 plant at the command's initial pose in static balance and every stage at rest there.
@@ -19,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, Selector, SelectorParams
 
 from .actuators import ActuatorConfig, Actuators, timing_for_scenario
 from .commands import TaskSpaceCommand, trajectory
@@ -150,6 +152,7 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     scenario.validate()
     g = scenario.geometry  # the nominal geometry: what the controllers know
     builder = DiagramBuilder()
+    router = OutputRouter(builder)
     platform = add_stewart_platform(builder, scenario.plant_geometry, scenario.plant)
     traj = trajectory(scenario.command, g)
     q0 = traj.evaluate(0.0)[0]
@@ -170,24 +173,25 @@ def build_closed_loop(scenario: Scenario, meshcat=None, controller=None) -> Clos
     controller = builder.AddSystem(make_controller(scenario.controller, g, offset=offset)
                                    if controller is None else controller)
     truth = platform.truth
-    builder.Connect(truth.GetOutputPort("leg_lengths"), sensor.GetInputPort("true_lengths"))
-    builder.Connect(truth.GetOutputPort("task_pose"), gyro.GetInputPort("task_pose"))
-    builder.Connect(truth.GetOutputPort("task_velocity"), gyro.GetInputPort("task_velocity"))
+    router.connect(truth, "leg_lengths", sensor.GetInputPort("true_lengths"))
+    router.connect(truth, "task_pose", gyro.GetInputPort("task_pose"))
+    router.connect(truth, "task_velocity", gyro.GetInputPort("task_velocity"))
     encoder_faults, readings = add_encoder_path(builder, scenario, sensor)
     builder.Connect(readings, estimator.GetInputPort("measured_lengths"))
     for port in ("q_hat", "qdot_hat", "lengths_hat", "length_rates_hat"):
         if controller.HasInputPort(port):
-            builder.Connect(estimator.GetOutputPort(port), controller.GetInputPort(port))
+            router.connect(estimator, port, controller.GetInputPort(port))
     builder.Connect(command.GetOutputPort("reference"), controller.GetInputPort("reference"))
     actuators, applied = add_actuators(
         builder, scenario.actuators, platform.force_input,
         timing_for_scenario(scenario, live=meshcat is not None))
     supervisor, force_faults, delivered = add_force_path(
-        builder, scenario, q0, command, readings, estimator, controller, applied)
+        builder, scenario, q0, command, readings, estimator, controller, applied, router)
+    router.build()
     parts = dict(command=command, truth=truth, sensor=sensor, gyro=gyro, estimator=estimator,
                  controller=controller, supervisor=supervisor)
-    named = dict(readings=readings, applied=delivered if actuators is None
-                 else actuators.GetOutputPort("applied_force"))
+    named = dict(readings=(readings.get_system(), readings.get_name()),
+                 applied=delivered if actuators is None else (actuators, "applied_force"))
     # One logger for everything (a Multiplexer in front): every extra logger would cost
     # the simulator per integrator step, not per sample.
     ports, log_columns = log_sources(parts, named)
@@ -216,14 +220,14 @@ def log_sources(parts: dict, named: dict) -> tuple[list, dict]:
     A signal of a part with a :data:`.sampled.BLOCK` output (the estimator, the paper's
     controllers, the supervisor, the truth) is a slice of that one vector: the logger then
     costs one Python call per stage and sample instead of one per signal. ``named``: the
-    ports of the ``(part, None)`` entries of :data:`LOGGED`.
+    (system, output name) of the ``(part, None)`` entries of :data:`LOGGED`.
     """
     ports, column, keys, columns = [], 0, {}, {}
     for signal, (part, port) in LOGGED.items():
         system = parts.get(part)
         if port is None:
-            source, (start, stop) = named[part], (0, named[part].size())
-        elif system.HasOutputPort(BLOCK) and hasattr(system, "output_slice"):
+            system, port = named[part]
+        if has_block(system):
             source, (start, stop) = system.GetOutputPort(BLOCK), system.output_slice(port)
         else:
             source = system.GetOutputPort(port)
@@ -235,6 +239,60 @@ def log_sources(parts: dict, named: dict) -> tuple[list, dict]:
             column += source.size()
         columns[signal] = (keys[key] + start, keys[key] + stop)
     return ports, columns
+
+
+def has_block(system) -> bool:
+    """Whether ``system`` holds all its outputs in one :data:`.sampled.BLOCK` vector."""
+    return system.HasOutputPort(BLOCK) and hasattr(system, "output_slice")
+
+
+class OutputRouter:
+    """Connects outputs of the stages to their readers, at :meth:`build`.
+
+    An output of a stage with a :data:`.sampled.BLOCK` vector is taken from that vector by
+    one C++ ``Selector`` (``stage_outputs``, an output port per routed output, named
+    ``<stage>.<output>``): the stage then costs one Python call per sample for all its
+    readers and the logger together, instead of one per port (issue 7). The Selector's
+    outputs depend only on their own block, so the stages' caches stay valid between
+    samples (a ``Demultiplexer``'s outputs depend on time: every integrator step would
+    recompute the chain). The stage's own named ports give the same values (tested).
+    Any other output is connected directly.
+    """
+
+    def __init__(self, builder: DiagramBuilder):
+        self._builder = builder
+        self._wanted = []  # (system, output name, input port)
+
+    def connect(self, system, name: str, destination) -> None:
+        self._wanted.append((system, name, destination))
+
+    def build(self):
+        """Make the connections; returns the Selector (None when nothing is routed)."""
+        routed = [wanted for wanted in self._wanted if has_block(wanted[0])]
+        for system, name, destination in self._wanted:
+            if not has_block(system):
+                self._builder.Connect(system.GetOutputPort(name), destination)
+        if not routed:
+            return None
+        blocks = list(dict.fromkeys(system for system, _, _ in routed))
+        outputs = list(dict.fromkeys((system, name) for system, name, _ in routed))
+        params = SelectorParams()
+        params.inputs = [SelectorParams.InputPortParams(
+            name=system.get_name(), size=system.GetOutputPort(BLOCK).size())
+            for system in blocks]
+        params.outputs = [SelectorParams.OutputPortParams(
+            name=f"{system.get_name()}.{name}",
+            selections=[SelectorParams.OutputSelection(input_port_index=blocks.index(system),
+                                                       input_offset=k)
+                        for k in range(*system.output_slice(name))])
+            for system, name in outputs]
+        selector = self._builder.AddNamedSystem("stage_outputs", Selector(params))
+        for i, system in enumerate(blocks):
+            self._builder.Connect(system.GetOutputPort(BLOCK), selector.get_input_port(i))
+        for system, name, destination in routed:
+            self._builder.Connect(selector.get_output_port(outputs.index((system, name))),
+                                  destination)
+        return selector
 
 
 def has_faults(scenario: Scenario, kinds) -> bool:
@@ -255,28 +313,29 @@ def add_encoder_path(builder, scenario: Scenario, sensor):
 
 
 def add_force_path(builder, scenario: Scenario, q0, command, readings, estimator,
-                   controller, plant_force_input):
+                   controller, plant_force_input, router: OutputRouter):
     """controller ``force`` -> Supervisor -> ForceFaults (when the scenario has force
     faults) -> ``plant_force_input`` (the actuators' command, or the plant's input). The
     supervisor reads the encoders (``readings``, an output port), the estimator, the
     command and the controller's force and saturation flags. Returns (supervisor, the
-    force fault stage or None, the output port at the path's end)."""
+    force fault stage or None, the path's end as (system, output name)). The stages'
+    outputs are connected by ``router``."""
     supervisor = builder.AddNamedSystem("supervisor", Supervisor(
         scenario.geometry, scenario.supervisor, limits_for_scenario(scenario),
         initial_pose=q0, offset=scenario.plant.sample_offset))
     builder.Connect(readings, supervisor.GetInputPort("measured_lengths"))
     for port in ("q_hat", "qdot_hat", "qddot_hat", "fk_status"):
-        builder.Connect(estimator.GetOutputPort(port), supervisor.GetInputPort(port))
+        router.connect(estimator, port, supervisor.GetInputPort(port))
     builder.Connect(command.GetOutputPort("reference"), supervisor.GetInputPort("reference"))
     for port in ("force", "saturated"):
-        builder.Connect(controller.GetOutputPort(port), supervisor.GetInputPort(port))
-    end, force_faults = supervisor.GetOutputPort("force"), None
+        router.connect(controller, port, supervisor.GetInputPort(port))
+    end, force_faults = (supervisor, "force"), None
     if has_faults(scenario, FORCE_KINDS):
         force_faults = builder.AddNamedSystem("force_faults", ForceFaults(
             scenario.faults, offset=scenario.plant.sample_offset))
-        builder.Connect(end, force_faults.GetInputPort("force"))
-        end = force_faults.GetOutputPort("faulty_force")
-    builder.Connect(end, plant_force_input)
+        router.connect(*end, force_faults.GetInputPort("force"))
+        end = (force_faults, "faulty_force")
+    router.connect(*end, plant_force_input)
     return supervisor, force_faults, end
 
 

@@ -2,9 +2,11 @@
 
 A force law written once over a math namespace (:data:`NUMPY` for arrays, :data:`SYMBOLIC`
 for Drake expressions) becomes a ``SymbolicVectorSystem`` (a C++ LeafSystem: no Python in
-the plant's derivative evaluations) between two ``MatrixGain`` maps that gather the legs'
-``[l, ldot]`` from the plant state and scatter the six axial forces into the generalized
-force vector. The result is a small Diagram with named ports ``plant_state`` (in) and
+the plant's derivative evaluations) behind a ``MatrixGain`` that gathers the legs'
+``[l, ldot]`` from the plant state; the law's output is the whole generalized force vector
+(the six axial forces at the legs' velocity indices, zero elsewhere: a scattering gain
+after it would cost a system and a port evaluation per derivative, 6 % of the plant alone's
+time, issue 7). The result is a small Diagram with named ports ``plant_state`` (in) and
 ``generalized_force`` (out).
 """
 
@@ -85,18 +87,15 @@ def build_leg_force_element(name: str, law: LegForceLaw, leg_position_indices,
     if leg_position_indices is not None:  # else the law sees l = length_offset
         gather[np.arange(n_legs), np.asarray(leg_position_indices, dtype=int)] = 1.0
     gather[n_legs + np.arange(n_legs), num_positions + v_index] = 1.0
-    scatter = np.zeros((num_velocities, n_legs))
-    scatter[v_index, np.arange(n_legs)] = 1.0
 
     builder = DiagramBuilder()
     select = builder.AddNamedSystem("gather_legs", MatrixGain(gather))
-    place = builder.AddNamedSystem("scatter_forces", MatrixGain(scatter))
     u = sym.MakeVectorContinuousVariable(2 * n_legs, "u")
     ns = law.num_states
     z = sym.MakeVectorContinuousVariable(ns * n_legs, "z") if ns else np.array([])
     lengths = [u[i] + length_offset for i in range(n_legs)]
     speeds = [u[n_legs + i] for i in range(n_legs)]
-    rates, forces = [], []
+    rates, forces = [], [sym.Expression(0.0)] * num_velocities
     for i in range(n_legs):
         zi = z[ns * i:ns * (i + 1)]
         if time_period > 0.0:
@@ -105,7 +104,8 @@ def build_leg_force_element(name: str, law: LegForceLaw, leg_position_indices,
         else:
             rates += [r + sym.Expression(0.0) for r in law.rates(i, zi, lengths[i],
                                                                   speeds[i], SYMBOLIC)]
-        forces.append(law.force(i, zi, lengths[i], speeds[i], SYMBOLIC) + sym.Expression(0.0))
+        forces[v_index[i]] = (law.force(i, zi, lengths[i], speeds[i], SYMBOLIC)
+                              + sym.Expression(0.0))
     if not ns:  # in a continuous diagram a stateless SymbolicVectorSystem asserts in
         # DoCalcTimeDerivatives (Drake 1.51); one constant state costs nothing
         z, rates = sym.MakeVectorContinuousVariable(1, "unused"), [sym.Expression(0.0)]
@@ -115,8 +115,7 @@ def build_leg_force_element(name: str, law: LegForceLaw, leg_position_indices,
         state=z, input=u, dynamics=rates, output=forces, time_period=float(time_period)))
     builder.ExportInput(select.get_input_port(), "plant_state")
     builder.Connect(select.get_output_port(), core.get_input_port())
-    builder.Connect(core.get_output_port(), place.get_input_port())
-    builder.ExportOutput(place.get_output_port(), "generalized_force")
+    builder.ExportOutput(core.get_output_port(), "generalized_force")
     diagram = builder.Build()
     diagram.set_name(name)
     return diagram

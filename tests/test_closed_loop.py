@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 import stewart_drake.closed_loop as closed_loop_module
 import stewart_drake.runner as runner_module
@@ -23,6 +24,7 @@ from stewart_drake.kinematics import inverse_kinematics
 from stewart_drake.metrics import tracking_error
 from stewart_drake.plant import PlantConfig
 from stewart_drake.runner import run_scenario
+from stewart_drake.sampled import SampledSystem
 from stewart_drake.scenarios import Scenario, load_scenario
 
 GEOMETRY = PlatformGeometry()
@@ -333,3 +335,60 @@ def test_identity_stages_are_left_out_and_change_nothing(monkeypatch):
     after = ~before
     assert np.abs(full.logs["encoder_readings"][after]
                   - lean.logs["encoder_readings"][after]).max() > 0.5e-3
+
+
+def test_routed_outputs_equal_the_stages_own_ports():
+    """Readers of the estimator, controller, supervisor and truth are fed by the
+    ``stage_outputs`` Selector (one Python call per stage and sample): after 0.1 s of the
+    four-axis command each of its outputs equals the named port of its stage, and the
+    readers' inputs equal those ports."""
+    scenario = Scenario(duration=0.1, command=four_axis_command(fade_in=0.05))
+    scenario.logging.metrics_start = 0.0
+    loop = closed_loop_module.build_closed_loop(scenario)
+    simulator = Simulator(loop.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    loop.initialize(context)
+    simulator.AdvanceTo(scenario.duration)
+    selector = loop.diagram.GetSubsystemByName("stage_outputs")
+    stages = {s.get_name(): s for s in (loop.estimator, loop.controller, loop.supervisor,
+                                         loop.truth)}
+    # estimator: q_hat, qdot_hat, qddot_hat, fk_status; RNTC: force, saturated;
+    # supervisor: force; truth: leg_lengths, task_pose, task_velocity
+    assert selector.num_output_ports() == 10
+    for i in range(selector.num_output_ports()):
+        port = selector.get_output_port(i)
+        stage, name = port.get_name().split(".")
+        own = stages[stage].GetOutputPort(name)
+        value = port.Eval(selector.GetMyContextFromRoot(context))
+        np.testing.assert_array_equal(value, own.Eval(stages[stage].GetMyContextFromRoot(
+            context)), err_msg=port.get_name())
+        assert np.any(value != 0.0) or name in ("fk_status", "saturated", "status"), name
+    for reader, name, stage in ((loop.controller, "q_hat", loop.estimator),
+                                (loop.supervisor, "force", loop.controller),
+                                (loop.sensor, "true_lengths", loop.truth)):
+        source = "leg_lengths" if stage is loop.truth else name
+        np.testing.assert_array_equal(
+            reader.GetInputPort(name).Eval(reader.GetMyContextFromRoot(context)),
+            stage.GetOutputPort(source).Eval(stage.GetMyContextFromRoot(context)))
+
+
+def test_each_stage_steps_once_per_sample_not_per_integrator_step(monkeypatch):
+    """The stages' steps are cached between samples: in 0.3 s (100 samples, 1000 steps of
+    the plant) each runs its step about once per sample. A router whose outputs depended
+    on time (a Demultiplexer) would rerun the chain at every derivative evaluation."""
+    calls = {}
+    original = SampledSystem._calc_step_cache
+
+    def counted(self, context, value):
+        calls[self.get_name()] = calls.get(self.get_name(), 0) + 1
+        return original(self, context, value)
+
+    monkeypatch.setattr(SampledSystem, "_calc_step_cache", counted)
+    scenario = Scenario(duration=0.3, command=four_axis_command(fade_in=0.2))
+    scenario.logging.metrics_start = 0.0
+    result = run_scenario(scenario)
+    assert result.ok, result.message
+    assert set(calls) == {"estimator", result.loop.controller.get_name(), "supervisor"}
+    for name, n in calls.items():
+        assert 100 <= n <= 103, (name, n)
