@@ -97,12 +97,12 @@ class ClosedLoop:
         return self.trajectory.evaluate(0.0)[0]
 
     def initialize(self, root_context) -> None:
-        """Plant at the command's pose at t = 0 (in static balance when it starts at rest)
-        and the estimator at rest there; the sensor reads the initial lengths itself at
-        ``Simulator.Initialize``."""
+        """Plant at the command's pose at t = 0 (in static balance when it starts at rest,
+        the actuators, if any, already delivering it) and the estimator at rest there; the
+        sensor reads the initial lengths itself at ``Simulator.Initialize``."""
         q0, qdot0, _ = self.trajectory.evaluate(0.0)
         plant_context = self.platform.plant.GetMyMutableContextFromRoot(root_context)
-        if self.platform.config.closure == "bushing" and not np.any(qdot0):
+        if not np.any(qdot0):
             force = self.platform.static_balance(plant_context, q0)
             if self.actuators is not None:
                 self.actuators.set_initial_force(

@@ -387,13 +387,13 @@ class StewartPlatform:
         for rest, ``r = ID(q, v = 0, vdot = 0; gravity, bushings) - B f``, is split by
         ``[B, J_c^T] [df; dlambda] = r`` into cylinder forces and loop forces (on each rod
         tip), and each bushing is stretched by ``-K^-1 dlambda`` (K: axial and lateral
-        stiffness about the leg) to carry its share. Leaves the context in that equilibrium
-        and returns f (N).
+        stiffness about the leg) to carry its share. The ball-constraint plant's loops are
+        rigid: one split, no stretch, the legs where the inverse kinematics puts them.
+        Leaves the context in that equilibrium and returns f (N).
         """
-        require(self.config.closure == "bushing", "plant.closure", self.config.closure,
-                "'bushing' for a static balance with stretched bushings")
         self.set_task_state(plant_context, q)
         plant, g = self.plant, self.geometry
+        rigid = self.config.closure != "bushing"
         k_axial, k_lateral = self.config.bushing_stiffness, self.config.bushing_lateral_stiffness
         B = plant.MakeActuationMatrix()
         R0 = leg_home_rotations(g)
@@ -407,6 +407,8 @@ class StewartPlatform:
             Jc = self.closure_constraint_jacobian(plant_context)
             step = np.linalg.solve(np.hstack([B, Jc.T]), residual)
             f = f + step[:6]
+            if rigid:
+                break
             dlam = step[6:].reshape(6, 3)
             x = np.concatenate([plant.GetPositions(plant_context), zero])
             tips = self.truth.rod_tips(x)

@@ -19,7 +19,11 @@ from stewart_drake.actuators import (
     timing_for_scenario,
 )
 from stewart_drake.errors import ConfigurationError
-from stewart_drake.plant import DEFAULT_STEP, default_simulator_config
+from stewart_drake.plant import (
+    DEFAULT_STEP,
+    build_platform_diagram,
+    default_simulator_config,
+)
 from stewart_drake.runner import run_scenario
 from stewart_drake.sampled import SAMPLE_PERIOD
 from stewart_drake.scenarios import load_paper_scenario
@@ -291,13 +295,19 @@ def test_sap_one_sample_of_latency_delays_every_plant_step_by_3_ms():
 def test_sap_lag_is_the_exact_response_over_each_plant_step():
     """The lag on the discrete plant: each step's force is the mean over the step of the
     exact first-order response to the command held over it (closed form from the logged
-    command; the lag starts at zero, as the discrete plant's initialisation leaves it)."""
+    command; the lag starts at the static balance of the initial pose, which
+    ``ClosedLoop.initialize`` gives it on either plant)."""
     tau, h = 4e-4, 1e-3
-    result = run_scenario(_sap(time_constant=tau))
+    scenario = _sap(time_constant=tau)
+    result = run_scenario(scenario)
     assert result.status == "completed", result.message
     assert isinstance(result.loop.actuators._lag, LinearSystem)
     u, applied = result.logs["force"], result.logs["applied_force"]
-    y, expected = np.zeros(6), []
+    _, platform = build_platform_diagram(scenario.plant_geometry, scenario.plant)
+    y = platform.static_balance(platform.plant.CreateDefaultContext(),
+                                result.loop.initial_pose())
+    assert np.abs(y - u[0]).max() > 1.0  # the balance, not the first command
+    expected = []
     for n in range(len(u)):
         expected.append(u[n] + (y - u[n]) * tau / h * -math.expm1(-h / tau))
         y = u[n] + (y - u[n]) * math.exp(-h / tau)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from helpers import random_workspace_poses
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 
 from stewart_drake.end_stops import EndStopConfig
@@ -20,7 +20,12 @@ from stewart_drake.leg_pd import four_axis_reference
 from stewart_drake.leg_pd import simulate_leg_pd as run_leg_pd
 from stewart_drake.leg_stiffness import LegStiffnessEstimate
 from stewart_drake.nominal_model import GRAVITY, NominalPlateModel
-from stewart_drake.plant import PlantConfig, add_stewart_platform, build_platform_diagram
+from stewart_drake.plant import (
+    PlantConfig,
+    add_stewart_platform,
+    build_platform_diagram,
+    default_simulator_config,
+)
 
 NO_FRICTION = FrictionConfig(enabled=False)
 #: A tilted, shifted pose well inside the workspace (m, rad).
@@ -83,6 +88,40 @@ def test_static_balance_holds_the_full_plant_at_rest(geometry, offset):
                                atol=2e-3 * np.abs(grad).max())
     plate_weight = geometry.plate_mass * GRAVITY
     assert plate_weight < (jacobian(geometry, q).T @ f)[2] < 1.5 * plate_weight
+
+
+@pytest.mark.parametrize("offset", [np.zeros(6), TILTED], ids=["home", "tilted"])
+def test_ball_constraint_balance_holds_the_sap_plant_at_rest(geometry, offset):
+    """The rigid loops' balance (one split of the inverse dynamics, no stretch): held by
+    it, the discrete SAP plant stays at rest for 0.3 s, where 1 % less force lets it sink;
+    it does the same virtual work as the weight of plate and legs, and it is the bushing
+    plant's balance up to the bushings' few-micrometre stretch. (Friction off: it would
+    hold the rods against a small deficit.)"""
+    config = PlantConfig(closure="ball_constraint", friction=NO_FRICTION)
+    diagram, platform, context, plant_context = platform_context(geometry, config)
+    q = geometry.home_pose + offset
+    f = platform.static_balance(plant_context, q)
+    h = 1e-6
+    grad = np.array([(potential_energy(geometry, q + h * e)
+                      - potential_energy(geometry, q - h * e)) / (2 * h) for e in np.eye(6)])
+    np.testing.assert_allclose(jacobian(geometry, q).T @ f, grad,
+                               atol=2e-3 * np.abs(grad).max())
+    _, bushing_platform, _, bushing_context = platform_context(geometry)
+    np.testing.assert_allclose(f, bushing_platform.static_balance(bushing_context, q),
+                               rtol=1e-3)
+
+    def drift(forces):
+        simulator = Simulator(diagram, diagram.CreateDefaultContext())
+        ApplySimulatorConfig(default_simulator_config(config), simulator)
+        root = simulator.get_mutable_context()
+        platform.static_balance(platform.plant.GetMyMutableContextFromRoot(root), q)
+        diagram.GetInputPort("cylinder_forces").FixValue(root, forces)
+        simulator.AdvanceTo(0.3)
+        return np.abs(diagram.GetOutputPort("task_pose").Eval(root) - q)
+
+    held = drift(f)
+    assert held[:3].max() < 1e-7 and np.degrees(held[3:].max()) < 1e-5
+    assert drift(0.99 * f)[2] > 1000 * held[2]
 
 
 def test_plate_acceleration_matches_the_rigid_body_plate_model():
