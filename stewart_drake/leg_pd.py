@@ -7,7 +7,6 @@ so the plant can be exercised and benchmarked without the sensing chain.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -112,8 +111,9 @@ def simulate_leg_pd(geometry: PlatformGeometry, config, reference, duration: flo
                     balance: bool = True, kp: float = 2.0e5, kd: float = 2.0e3) -> LegPDRun:
     """The platform (``config``: a plant.PlantConfig) under :class:`SampledLegPD` tracking
     ``reference`` for ``duration`` s, starting at rest at ``reference(0)``. With ``balance``
-    (bushing plants) the start is the static balance there; the PD's feed-forward is the
-    static-balance force unless ``feedforward`` is given."""
+    the start is the static balance there (bushings stretched by their load; the ball
+    constraints' loops are rigid); the PD's feed-forward is the static-balance force unless
+    ``feedforward`` is given."""
     builder = DiagramBuilder()
     platform = add_stewart_platform(builder, geometry, config)
     q0 = np.asarray(reference(0.0)[0], dtype=float)
@@ -133,7 +133,7 @@ def simulate_leg_pd(geometry: PlatformGeometry, config, reference, duration: flo
     ApplySimulatorConfig(simulator_config or default_simulator_config(config), simulator)
     context = simulator.get_mutable_context()
     plant_context = platform.plant.GetMyMutableContextFromRoot(context)
-    if balance and config.closure == "bushing":
+    if balance:
         platform.static_balance(plant_context, q0)
     else:
         platform.set_task_state(plant_context, q0)
@@ -148,9 +148,7 @@ def simulate_leg_pd(geometry: PlatformGeometry, config, reference, duration: flo
 
 
 def static_balance_forces(geometry: PlatformGeometry, config, q) -> np.ndarray:
-    """Cylinder forces holding the platform of ``config`` at rest at ``q`` (computed on its
-    bushing twin when ``config`` uses ball constraints)."""
-    twin = dataclasses.replace(config, closure="bushing")
-    platform = add_stewart_platform(DiagramBuilder(), geometry, twin)
+    """Cylinder forces holding the platform of ``config`` at rest at ``q``."""
+    platform = add_stewart_platform(DiagramBuilder(), geometry, config)
     return platform.static_balance(platform.plant.CreateDefaultContext(),
                                    np.asarray(q, dtype=float))
