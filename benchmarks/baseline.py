@@ -27,7 +27,7 @@ import dataclasses
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, ValueProducer
 from pydrake.systems.primitives import MatrixGain
 
 import stewart_drake.closed_loop as closed_loop_module
@@ -71,8 +71,8 @@ def _controller_step(self, context, x):
     return self.reference_step(context, x)
 
 
-def _truth_calc_all(self, context, value):
-    value.set_value(self.reference_evaluate(self.get_input_port(0).Eval(context)))
+def _truth_calc_all(self, context, output):
+    output.SetFromVector(self.reference_evaluate(self.get_input_port(0).Eval(context)))
 
 
 def _gyro_true_value(self, context):
@@ -111,7 +111,14 @@ def _declare_tuple_output(self, name, size):
 
 
 def _declare_tuple_outputs(self, outputs):
-    for name, size in outputs:  # one port each, no sampled.BLOCK (the logger reads each)
+    """The step cache of that time, then one port per output (no sampled.BLOCK: the logger
+    reads each)."""
+    self._step_cache = self.DeclareCacheEntry(
+        description="sampled step",
+        value_producer=ValueProducer(allocate=_allocate_tuple.__get__(self),
+                                     calc=_calc_tuple.__get__(self)),
+        prerequisites_of_calc={self.xd_ticket(), self.all_input_ports_ticket()})
+    for name, size in outputs:
         _declare_tuple_output(self, name, size)
 
 
@@ -137,10 +144,7 @@ def baseline_stages():
     """Inside: every stage built or run uses its numpy step (the pre-issue-7 code)."""
     patches = [(PoseEstimator, "_step", _estimator_step),
                (ForceController, "_step", _controller_step),
-               (SampledSystem, "_allocate_step", _allocate_tuple),
-               (SampledSystem, "_calc_step_cache", _calc_tuple),
                (SampledSystem, "_commit", _commit_tuple),
-               (SampledSystem, "_declare_sampled_output", _declare_tuple_output),
                (SampledSystem, "_declare_sampled_outputs", _declare_tuple_outputs),
                (PlatformTruth, "_calc_all", _truth_calc_all),
                (RateGyro, "_true_value", _gyro_true_value),

@@ -6,8 +6,9 @@
    the full plant with the default scenario settings, and reports its realtime factor
    (simulated time / wall time of ``Simulator.AdvanceTo``, diagram building excluded).
 2. Replays that run's recorded signals through a standalone estimator and each controller:
-   per sample, the inputs are set to the recorded values, the output that triggers the
-   cached ``_step`` is evaluated (timed), and the step is committed with
+   per sample, the inputs are set to the recorded values, the stage's ``sampled.BLOCK``
+   (its step ``[y, x_next]``: what the loop's ``stage_outputs`` Selector and logger read)
+   is evaluated (timed), and the step is committed with
    ``EvalUniquePeriodicDiscreteUpdate`` (not timed), so the warm starts and trackers see
    what they saw in the loop. The mean wall time of one update is reported in us (each
    stage replayed ``--repeats`` times, the stages in turn, the replay of the lowest mean
@@ -51,6 +52,7 @@ from stewart_drake.runner import (
     advance_monitored,
     run_scenario,
 )
+from stewart_drake.sampled import BLOCK
 from stewart_drake.scenarios import Scenario
 
 #: Recorded signal feeding each input port of the stages.
@@ -212,10 +214,10 @@ def benchmark(duration: float, repeats: int = 2) -> dict:
     scenario, logs = rntc.scenario, rntc.logs
     q0 = rntc.loop.initial_pose()
     stages = {"estimator": (PoseEstimator(scenario.geometry, scenario.estimator,
-                                          initial_pose=q0), "q_hat")}
+                                          initial_pose=q0), BLOCK)}
     for kind in CONTROLLER_KINDS:
         stages[kind] = (make_controller(ControllerConfig(kind=kind), scenario.geometry),
-                        "force")
+                        BLOCK)
     # each stage's replay ``repeats`` times, the stages in turn (a slow spell of the shared
     # machine then falls on every stage alike); the replay of the lowest mean is kept
     replays = {name: [] for name in stages}

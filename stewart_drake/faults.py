@@ -132,7 +132,7 @@ class _FaultStage(SampledSystem):
             fault.validate()
         self._input = self.DeclareVectorInputPort(input_name, 6)
         self._declare_sampled_state(np.zeros(1 + extra_state))
-        self._declare_sampled_output(output_name, 6)
+        self._declare_sampled_outputs([(output_name, 6)])
 
     def sample_time(self, x) -> float:
         return float(x[0]) * self.period

@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.geometry import Cylinder
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
@@ -30,7 +29,7 @@ from pydrake.multibody.tree import (
     SpatialInertia,
 )
 from pydrake.systems.analysis import SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from . import kernels
 from .end_stops import EndStopConfig, EndStopLaw
@@ -221,29 +220,26 @@ class PlatformTruth(LeafSystem):
             np.ascontiguousarray(self._g.top_points), float(self._g.home_length))
         self._state = self.DeclareVectorInputPort("plant_state",
                                                   nq + platform.plant.num_velocities())
-        self._cache = self.DeclareCacheEntry(
-            "truth", ValueProducer(allocate=AbstractValue.Make(np.zeros(30)).Clone,
-                                   calc=self._calc_all),
-            prerequisites_of_calc={self.all_input_ports_ticket()})
+        # all five in one vector (sampled.BLOCK: what the logger and the stage_outputs
+        # Selector read), computed in place by one call; each named output is a slice
+        inputs = {self.all_input_ports_ticket()}
+        block = self.DeclareVectorOutputPort(BLOCK, 6 * len(TRUTH_OUTPUTS), self._calc_all,
+                                             prerequisites_of_calc=inputs)
         for k, name in enumerate(TRUTH_OUTPUTS):
             self.DeclareVectorOutputPort(
                 name, 6, lambda context, output, k=k: output.SetFromVector(
-                    self._cache.Eval(context)[6 * k:6 * k + 6]),
-                prerequisites_of_calc={self._cache.ticket()})
-        # all five in one vector (sampled.BLOCK), for the logger
-        self.DeclareVectorOutputPort(
-            BLOCK, 6 * len(TRUTH_OUTPUTS),
-            lambda context, output: output.SetFromVector(self._cache.Eval(context)),
-            prerequisites_of_calc={self._cache.ticket()})
+                    block.Eval(context)[6 * k:6 * k + 6]),
+                prerequisites_of_calc=inputs)
 
     def output_slice(self, name: str) -> tuple[int, int]:
         """``(start, stop)`` of output ``name`` in ``BLOCK``."""
         k = TRUTH_OUTPUTS.index(name)
         return 6 * k, 6 * k + 6
 
-    def _calc_all(self, context, value):
-        # in place, into this context's own array (a context's Clone deep-copies it)
-        kernels.truth(self._state.Eval(context), *self._kernel_args, value.get_value())
+    def _calc_all(self, context, output):
+        # in place, into this context's own BLOCK vector
+        kernels.truth(self._state.Eval(context), *self._kernel_args,
+                      output.get_mutable_value())
 
     def evaluate(self, x) -> np.ndarray:
         """The five outputs (30,) for a plant state vector ``x`` (one compiled call,

@@ -8,7 +8,9 @@ on the inputs held since the last sample. Because the inputs of a stage are them
 sample-and-hold signals (the sensor, the reference), each output is constant between
 samples (a zero-order hold), is cached (prerequisites: the discrete state and the inputs,
 never time or the plant's continuous state) and so is computed once per period, and the
-periodic update at ``t_{k+1}`` commits the very same cached step. A chain
+periodic update at ``t_{k+1}`` commits the very same cached step. The step is one output
+vector, :data:`BLOCK` ``= [y, x_next]``: one Python call per sample computes it, and every
+named output (and the next state the update commits) is a slice of it. A chain
 sensor -> estimator -> controller therefore acts on the sample taken at ``t_k`` from
 ``t_k`` on, as the hardware does.
 """
@@ -16,13 +18,12 @@ sensor -> estimator -> controller therefore acts on the sample taken at ``t_k`` 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 #: The paper's sampling time (Sec. 4).
 SAMPLE_PERIOD = 0.003
-#: Name of the output that holds all of a stage's outputs in one vector (a stage declared
-#: with :meth:`SampledSystem._declare_sampled_outputs`, and PlatformTruth).
+#: Name of the output that holds all of a stage's outputs in one vector, in order (a
+#: SampledSystem's, followed by the state it commits at the next sample; PlatformTruth's).
 BLOCK = "all_outputs"
 
 
@@ -46,13 +47,13 @@ def read_only(x) -> np.ndarray:
 class SampledSystem(LeafSystem):
     """Base of a discrete stage whose outputs are ``step(x_k, u_k)``, held for one period.
 
-    A subclass declares its input ports, calls :meth:`_declare_sampled_state` once and
-    :meth:`_declare_sampled_output` for each output (or :meth:`_declare_sampled_outputs`
-    for all of them and :data:`BLOCK`), and implements either :meth:`_step`,
-    which returns ``(x_next, y)``: the state to commit at the next sample and the
-    concatenated output vector, or (faster: no allocation) :meth:`_step_into`, which writes
-    ``[y, x_next]`` into a buffer the cache owns, and then marks its ``_step`` (if any) with
-    :func:`wraps_step_into`. Either must depend only on the discrete state and the inputs.
+    A subclass declares its input ports, calls :meth:`_declare_sampled_state` once and then
+    :meth:`_declare_sampled_outputs` once with all its outputs, and implements either
+    :meth:`_step`, which returns ``(x_next, y)``: the state to commit at the next sample and
+    the concatenated output vector, or (faster: no allocation) :meth:`_step_into`, which
+    writes ``[y, x_next]`` into the :data:`BLOCK` output's own vector, and then marks its
+    ``_step`` (if any) with :func:`wraps_step_into`. Either must depend only on the
+    discrete state and the inputs.
     A ``_step`` that is not such a wrapper (a subclass's, a patch applied before the stage
     is built) is what runs.
 
@@ -68,7 +69,7 @@ class SampledSystem(LeafSystem):
         self._output_size = 0
         self._state_size = 0
         self._state_index = None
-        self._step_cache = None
+        self._block = None  # the BLOCK output port, [y, x_next]
         self._runs_step = True  # _step, not _step_into (set by _declare_sampled_state)
         self._output_slices = {}  # output name -> (start, stop) in y
 
@@ -80,59 +81,50 @@ class SampledSystem(LeafSystem):
         self._runs_step = not (step is SampledSystem._step
                                or getattr(step, "wraps_step_into", False))
         self._state_index = self.DeclareDiscreteState(BasicVector(x0))
-        self._step_cache = self.DeclareCacheEntry(
-            description="sampled step",
-            value_producer=ValueProducer(allocate=self._allocate_step,
-                                         calc=self._calc_step_cache),
-            prerequisites_of_calc={self.xd_ticket(), self.all_input_ports_ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._commit)
         self._start_index = self.DeclareDiscreteState(1)  # 1: no sample committed yet
         self.DeclareInitializationDiscreteUpdateEvent(self._mark_start)
 
     def _declare_sampled_outputs(self, outputs) -> None:
-        """Declare each ``(name, size)`` of ``outputs`` (:meth:`_declare_sampled_output`)
-        and then :data:`BLOCK`, all of them in one vector: what the logger reads, one
-        call per sample for the whole stage instead of one per port."""
+        """Declare :data:`BLOCK` (``[y, x_next]``: the step, computed by one Python call
+        per sample) and then a port per ``(name, size)`` of ``outputs``, each a slice of
+        ``y`` in that order. Call once, after :meth:`_declare_sampled_state`."""
+        assert self._state_index is not None and self._block is None, \
+            "declare the state first, and the outputs once"
+        start = 0
         for name, size in outputs:
-            self._declare_sampled_output(name, size)
-        n, step = self._output_size, self._step_cache
+            self._output_slices[name] = (start, start + size)
+            start += size
+        self._output_size = start
+        self._block = self.DeclareVectorOutputPort(
+            BLOCK, self._output_size + self._state_size, self._calc_block,
+            prerequisites_of_calc={self.xd_ticket(), self.all_input_ports_ticket()})
+        block = self._block
+        for name, size in outputs:
+            self._declare_slice_output(name, size, block, *self._output_slices[name])
 
+    def _declare_slice_output(self, name, size, block, start, stop):
         def calc(context, output):
-            output.SetFromVector(step.EvalAbstract(context).get_value()[:n])
+            output.SetFromVector(block.Eval(context)[start:stop])
 
-        self.DeclareVectorOutputPort(BLOCK, n, calc,
-                                     prerequisites_of_calc={step.ticket()})
+        self.DeclareVectorOutputPort(name, size, calc,
+                                     prerequisites_of_calc={self.xd_ticket(),
+                                                            self.all_input_ports_ticket()})
 
     def output_slice(self, name: str) -> tuple[int, int]:
         """``(start, stop)`` of output ``name`` in :data:`BLOCK`."""
         return self._output_slices[name]
 
-    def _declare_sampled_output(self, name: str, size: int):
-        start = self._output_size
-        self._output_size += size
-        stop = self._output_size
-        self._output_slices[name] = (start, stop)
-        step = self._step_cache
-
-        def calc(context, output):
-            output.SetFromVector(step.EvalAbstract(context).get_value()[start:stop])
-
-        return self.DeclareVectorOutputPort(
-            name, size, calc, prerequisites_of_calc={self._step_cache.ticket()})
-
     # -- mechanism --------------------------------------------------------------------
-    # The cache holds one float vector [y, x_next] per context (its own copy: a context's
-    # Clone deep-copies it), rewritten in place by each step; an output port copies its
-    # slice of y, the periodic update copies x_next into the discrete state.
-    def _allocate_step(self):
-        return AbstractValue.Make(np.zeros(self._output_size + self._state_size))
-
-    def _calc_step_cache(self, context, abstract_value) -> None:
+    # BLOCK's value (Drake's cache of that output, one per context) is [y, x_next], written
+    # in place by each step; a named output copies its slice of y, the periodic update
+    # copies x_next into the discrete state.
+    def _calc_block(self, context, output) -> None:
         x = context.get_discrete_state(self._state_index).get_value()
         if self._runs_step:
-            SampledSystem._step_into(self, context, x, abstract_value.get_value())
+            SampledSystem._step_into(self, context, x, output.get_mutable_value())
         else:
-            self._step_into(context, x, abstract_value.get_value())
+            self._step_into(context, x, output.get_mutable_value())
 
     def _mark_start(self, context, discrete_state) -> None:
         discrete_state.get_mutable_vector(self._start_index).SetAtIndex(0, 1.0)
@@ -148,9 +140,8 @@ class SampledSystem(LeafSystem):
                 self._start_index).GetAtIndex(0) > 0.5:
             discrete_state.get_mutable_vector(self._start_index).SetAtIndex(0, 0.0)
             return
-        discrete_state.set_value(
-            self._state_index,
-            self._step_cache.EvalAbstract(context).get_value()[self._output_size:])
+        discrete_state.set_value(self._state_index,
+                                 self._block.Eval(context)[self._output_size:])
 
     def _step_into(self, context, x: np.ndarray, out: np.ndarray) -> None:
         """Write ``[y, x_next]`` of the step from the read-only state ``x`` into ``out``

@@ -378,13 +378,13 @@ def test_each_stage_steps_once_per_sample_not_per_integrator_step(monkeypatch):
     the plant) each runs its step about once per sample. A router whose outputs depended
     on time (a Demultiplexer) would rerun the chain at every derivative evaluation."""
     calls = {}
-    original = SampledSystem._calc_step_cache
+    original = SampledSystem._calc_block
 
     def counted(self, context, value):
         calls[self.get_name()] = calls.get(self.get_name(), 0) + 1
         return original(self, context, value)
 
-    monkeypatch.setattr(SampledSystem, "_calc_step_cache", counted)
+    monkeypatch.setattr(SampledSystem, "_calc_block", counted)
     scenario = Scenario(duration=0.3, command=four_axis_command(fade_in=0.2))
     scenario.logging.metrics_start = 0.0
     result = run_scenario(scenario)

@@ -273,12 +273,14 @@ def test_all_four_have_the_same_ports():
         system, _ = build(kind)
         sizes = {system.get_output_port(i).get_name(): system.get_output_port(i).size()
                  for i in range(system.num_output_ports())}
-        assert sizes == {**OUTPUT_SIZES, BLOCK: sum(OUTPUT_SIZES.values())}
+        state = system.get_state(system.CreateDefaultContext()).size
+        assert sizes == {**OUTPUT_SIZES, BLOCK: sum(OUTPUT_SIZES.values()) + state}
         assert system.GetInputPort("reference").size() == 18
 
 
 def test_the_output_block_is_every_output_in_order():
-    """BLOCK (what the logger reads) holds each output at its output_slice."""
+    """BLOCK (what the logger and the stage_outputs Selector read) holds each output at
+    its output_slice, and after them the state that the periodic update commits."""
     for kind in ("RNTC", "NCFFC"):
         system, context = build(kind)
         out = evaluate(system, context, task_inputs())
@@ -286,7 +288,12 @@ def test_the_output_block_is_every_output_in_order():
         for name in OUTPUT_SIZES:
             start, stop = system.output_slice(name)
             np.testing.assert_array_equal(block[start:stop], out[name], err_msg=name)
-        assert sorted(system.output_slice(n) for n in OUTPUT_SIZES)[-1][1] == block.size
+        end = sorted(system.output_slice(n) for n in OUTPUT_SIZES)[-1][1]
+        before = system.get_state(context)
+        context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+        committed = system.get_state(context)
+        np.testing.assert_array_equal(block[end:], committed)
+        assert np.any(committed != before)
 
 
 # -- closed loop on the nominal model ---------------------------------------------------

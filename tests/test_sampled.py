@@ -16,8 +16,7 @@ class Accumulator(SampledSystem):
         super().__init__()
         self.DeclareVectorInputPort("u", 2)
         self._declare_sampled_state(np.zeros(2))
-        self._declare_sampled_output("sum", 2)
-        self._declare_sampled_output("double", 2)
+        self._declare_sampled_outputs([("sum", 2), ("double", 2)])
 
     def _step_into(self, context, x, out):
         u = self.get_input_port(0).Eval(context)
