@@ -89,8 +89,9 @@ class SampledSystem(LeafSystem):
         """Declare :data:`BLOCK` (``[y, x_next]``: the step, computed by one Python call
         per sample) and then a port per ``(name, size)`` of ``outputs``, each a slice of
         ``y`` in that order. Call once, after :meth:`_declare_sampled_state`."""
-        assert self._state_index is not None and self._block is None, \
-            "declare the state first, and the outputs once"
+        if self._state_index is None or self._block is not None:
+            raise RuntimeError(f"{type(self).__name__}: call _declare_sampled_state first, "
+                               "then _declare_sampled_outputs once with every output")
         start = 0
         for name, size in outputs:
             self._output_slices[name] = (start, start + size)

@@ -2,6 +2,7 @@
 stage runs a ``_step`` override instead of its ``_step_into``."""
 
 import numpy as np
+import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
@@ -95,3 +96,24 @@ def test_in_a_simulation_the_sample_of_t_k_is_committed_at_t_k_plus_1():
     hand = by_hand.CreateDefaultContext()
     step(by_hand, hand, [1.0, 0.0])
     assert by_hand.get_state(hand)[0] == 1.0
+
+
+def test_outputs_declared_before_the_state_or_twice_are_refused():
+    """The step vector [y, x_next] needs the state's size: a stage that declares its
+    outputs first, or twice, gets a message saying the order."""
+
+    class OutputsFirst(SampledSystem):
+        def __init__(self):
+            super().__init__()
+            self._declare_sampled_outputs([("y", 1)])
+
+    class Twice(SampledSystem):
+        def __init__(self):
+            super().__init__()
+            self._declare_sampled_state(np.zeros(1))
+            self._declare_sampled_outputs([("y", 1)])
+            self._declare_sampled_outputs([("z", 1)])
+
+    for stage in (OutputsFirst, Twice):
+        with pytest.raises(RuntimeError, match="_declare_sampled_state first"):
+            stage()
