@@ -312,12 +312,10 @@ class TaskSpaceCommand(LeafSystem):
         self.trajectory = trajectory
         self.period = float(period)
         self.lead = float(lead)
-        self._state = self.DeclareDiscreteState(BasicVector(self._reference(0.0)))
+        self._state = self.DeclareDiscreteState(BasicVector(
+            trajectory.reference_vector(0.0)))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, float(offset), self._sample)
         self.DeclareStateOutputPort("reference", self._state)
-
-    def _reference(self, t: float) -> np.ndarray:
-        return self.trajectory.reference_vector(t)
 
     def _sample(self, context, discrete_state) -> None:
         # straight into the held state (a view of it)

@@ -158,11 +158,6 @@ class EncoderFaults(_FaultStage):
                        for s in seeds}
         self._frozen_started = False
 
-    def set_initial_lengths(self, context, lengths) -> None:
-        x = self.get_state(context)
-        x[1:7] = lengths
-        self.set_state(context, x)
-
     def _step(self, context, x):
         z, k, t, active = self._sample(context, x)
         y = z.copy()
@@ -209,8 +204,3 @@ class ForceFaults(_FaultStage):
             history = np.vstack((f, history[:-1]))
         return np.concatenate(([k + 1.0], history.ravel())), y
 
-    def set_initial_force(self, context, force) -> None:
-        """Fill the delay line with ``force`` (the force at rest at t = 0)."""
-        x = self.get_state(context)
-        x[1:] = np.tile(np.asarray(force, dtype=float), self.depth)
-        self.set_state(context, x)

@@ -117,8 +117,8 @@ def simulate_leg_pd(geometry: PlatformGeometry, config, reference, duration: flo
     builder = DiagramBuilder()
     platform = add_stewart_platform(builder, geometry, config)
     q0 = np.asarray(reference(0.0)[0], dtype=float)
-    if feedforward is None:
-        feedforward = static_balance_forces(geometry, config, q0)
+    if feedforward is None:  # the plant is finalized: its own balance, on a spare context
+        feedforward = platform.static_balance(platform.plant.CreateDefaultContext(), q0)
     pd = builder.AddNamedSystem("leg_pd", SampledLegPD(geometry, reference, kp=kp, kd=kd,
                                                        feedforward=feedforward,
                                                        offset=config.sample_offset))
@@ -146,9 +146,3 @@ def simulate_leg_pd(geometry: PlatformGeometry, config, reference, duration: flo
                     data["task_pose"].data().T.copy(), data["leg_lengths"].data().T.copy(),
                     data["closure_gap"].data().T.copy(), simulator, platform, wall)
 
-
-def static_balance_forces(geometry: PlatformGeometry, config, q) -> np.ndarray:
-    """Cylinder forces holding the platform of ``config`` at rest at ``q``."""
-    platform = add_stewart_platform(DiagramBuilder(), geometry, config)
-    return platform.static_balance(platform.plant.CreateDefaultContext(),
-                                   np.asarray(q, dtype=float))

@@ -100,15 +100,17 @@ class SampledSystem(LeafSystem):
         self._block = self.DeclareVectorOutputPort(
             BLOCK, self._output_size + self._state_size, self._calc_block,
             prerequisites_of_calc={self.xd_ticket(), self.all_input_ports_ticket()})
-        block = self._block
-        for name, size in outputs:
-            self._declare_slice_output(name, size, block, *self._output_slices[name])
+        for name, _ in outputs:
+            self._declare_slice_output(name)
 
-    def _declare_slice_output(self, name, size, block, start, stop):
+    def _declare_slice_output(self, name: str) -> None:
+        start, stop = self._output_slices[name]
+        block = self._block
+
         def calc(context, output):
             output.SetFromVector(block.Eval(context)[start:stop])
 
-        self.DeclareVectorOutputPort(name, size, calc,
+        self.DeclareVectorOutputPort(name, stop - start, calc,
                                      prerequisites_of_calc={self.xd_ticket(),
                                                             self.all_input_ports_ticket()})
 
@@ -147,7 +149,10 @@ class SampledSystem(LeafSystem):
     def _step_into(self, context, x: np.ndarray, out: np.ndarray) -> None:
         """Write ``[y, x_next]`` of the step from the read-only state ``x`` into ``out``
         (by default from :meth:`_step`)."""
-        x_next, y = self._step(context, np.array(x))
+        self._write_step(out, *self._step(context, np.array(x)))
+
+    def _write_step(self, out: np.ndarray, x_next, y) -> None:
+        """``out = [y, x_next]``."""
         out[:self._output_size] = y
         out[self._output_size:] = x_next
 

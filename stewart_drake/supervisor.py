@@ -542,9 +542,7 @@ class Supervisor(SampledSystem):
                 *self._kernel_args, self._blamed, out)
             if not code:
                 return
-        x_next, y = self._python_step(context, np.array(x))
-        out[:kernels.SUP_OUTPUT_SIZE] = y
-        out[kernels.SUP_OUTPUT_SIZE:] = x_next
+        self._write_step(out, *self._python_step(context, np.array(x)))
 
     @wraps_step_into
     def _step(self, context, x):
