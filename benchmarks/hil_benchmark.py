@@ -90,7 +90,12 @@ wait $RIG; wait $CONTROL
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     timing = rig["hil"]
-    out = {"rig_status": rig["status"], "controller_status": control["status"]}
+    out = {
+        "rig_status": rig["status"],
+        "rig_message": rig["message"],
+        "controller_status": control["status"],
+        "controller_message": control["message"],
+    }
     for name in ("command_latency_ms", "period_jitter_ms"):
         for stat in ("p50", "p99", "max"):
             out[f"{name.removesuffix('_ms')}_{stat}_ms"] = timing[name].get(stat)
@@ -112,9 +117,13 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=3.0, help="in-process run (s)")
     parser.add_argument("--no-processes", action="store_true", help="skip the two processes")
     args = parser.parse_args()
-    results = in_process(args.duration)
+    # The two processes are paced by wall time: on a busy machine they miss their
+    # deadlines, so the load they ran under is part of the result.
+    results = {"load_average_1min_before": os.getloadavg()[0]}
+    results.update(in_process(args.duration))
     if not args.no_processes:
         results.update(two_processes())
+    results["load_average_1min_after"] = os.getloadavg()[0]
     if args.json:
         print(json.dumps(results))
     else:
