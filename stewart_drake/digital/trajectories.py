@@ -580,9 +580,13 @@ class Chirp(Term):
         return s, dphase * c, ddphase * c - dphase**2 * s
 
     def build(self) -> TermSignal:
-        i = AXES.index(self.axis)
+        return self.signal(self.amplitude * SI_PER_UNIT[AXES.index(self.axis)])
+
+    def signal(self, amplitude: float) -> TermSignal:
+        """The same chirp with ``amplitude`` in any unit (e.g. N for a force on the plate):
+        its value on column ``axis`` of :meth:`TermSignal.evaluate`."""
         return WindowedSignal(
-            i, self.amplitude * SI_PER_UNIT[i], self.start, self.duration, self.taper, self._shape
+            AXES.index(self.axis), amplitude, self.start, self.duration, self.taper, self._shape
         )
 
 
@@ -591,8 +595,10 @@ class Multisine(Term):
     """A sum of sines on ``axis``, ``amplitude`` (mm or deg) each, at ``frequencies`` (Hz)
     with ``phases`` (deg; empty: Schroeder's ``-180 k (k - 1) / K``, which keeps the peak of
     the sum low), from ``start`` for ``duration`` (s), faded in and out over ``taper`` (s).
-    Frequencies that are whole multiples of ``1 / period`` make it periodic in ``period``
-    (no leakage in a spectrum over whole periods): see :meth:`over_band`."""
+    ``weights``: a factor on ``amplitude`` per frequency (empty: all 1), for an amplitude
+    spectrum that falls with frequency. Frequencies that are whole multiples of
+    ``1 / period`` make it periodic in ``period`` (no leakage in a spectrum over whole
+    periods): see :meth:`over_band`."""
 
     axis: str = "z"
     amplitude: float = 0.0
@@ -601,6 +607,7 @@ class Multisine(Term):
     start: float = 0.0
     duration: float = 10.0
     taper: float = 0.5
+    weights: list[float] = field(default_factory=list)
 
     @classmethod
     def over_band(
@@ -658,6 +665,13 @@ class Multisine(Term):
             self.phases,
             f"[] (Schroeder phases) or {len(self.frequencies)} finite angles in deg",
         )
+        require(
+            len(self.weights) in (0, len(self.frequencies))
+            and all(_finite(w) and w >= 0 for w in self.weights),
+            f"{name}.weights",
+            self.weights,
+            f"[] (all 1) or {len(self.frequencies)} factors >= 0",
+        )
 
     def phase_angles(self) -> np.ndarray:
         """The phases (rad): the given ones, or Schroeder's."""
@@ -669,7 +683,8 @@ class Multisine(Term):
     def _shape(self, tau):
         omega = 2 * math.pi * np.asarray(self.frequencies)
         phase = np.multiply.outer(tau, omega) + self.phase_angles()
-        s, c = np.sin(phase), np.cos(phase)
+        weights = np.asarray(self.weights) if self.weights else 1.0
+        s, c = weights * np.sin(phase), weights * np.cos(phase)
         return s.sum(axis=1), (c * omega).sum(axis=1), -(s * omega**2).sum(axis=1)
 
     def peak(self) -> float:
@@ -680,9 +695,13 @@ class Multisine(Term):
         return self.amplitude * float(np.max(np.abs(self._shape(tau)[0])))
 
     def build(self) -> TermSignal:
-        i = AXES.index(self.axis)
+        return self.signal(self.amplitude * SI_PER_UNIT[AXES.index(self.axis)])
+
+    def signal(self, amplitude: float) -> TermSignal:
+        """The same multisine with ``amplitude`` (each sine's) in any unit (e.g. N for a
+        force on the plate): its value on column ``axis`` of :meth:`TermSignal.evaluate`."""
         return WindowedSignal(
-            i, self.amplitude * SI_PER_UNIT[i], self.start, self.duration, self.taper, self._shape
+            AXES.index(self.axis), amplitude, self.start, self.duration, self.taper, self._shape
         )
 
 
