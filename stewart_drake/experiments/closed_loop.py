@@ -88,7 +88,9 @@ class ClosedLoop:
         )
 
 
-def build_closed_loop(scenario: Scenario, *, meshcat=None, controller=None) -> ClosedLoop:
+def build_closed_loop(
+    scenario: Scenario, *, meshcat=None, controller=None, plate_wrench: bool = False
+) -> ClosedLoop:
     """Assemble the diagram of ``scenario`` (validated first). ``meshcat``: a
     ``pydrake.geometry.Meshcat`` to draw the platform in (illustration geometry, at
     :data:`.visualization.REPLAY_FPS`; see :func:`.visualization.add_visualizer`).
@@ -97,11 +99,14 @@ def build_closed_loop(scenario: Scenario, *, meshcat=None, controller=None) -> C
     :class:`~stewart_drake.digital.controllers.ForceController`): it must have the input
     ``reference`` and any of the estimator's outputs of
     :data:`~stewart_drake.digital.controllers.MEASUREMENTS`, and the outputs of
-    :data:`~stewart_drake.digital.controllers.OUTPUTS` (``force``, ``saturated``, ...)."""
+    :data:`~stewart_drake.digital.controllers.OUTPUTS` (``force``, ``saturated``, ...).
+
+    ``plate_wrench``: the loop's diagram gets the rig's ``plate_wrench`` input (an
+    external wrench on the plate, :func:`.rig.build_rig`), for a source to drive."""
     scenario.validate()
     traj = trajectory(scenario.command, scenario.geometry)
     q0 = traj.evaluate(0.0)[0]
-    rig = build_rig(scenario, initial_pose=q0, live=meshcat is not None)
+    rig = build_rig(scenario, initial_pose=q0, live=meshcat is not None, plate_wrench=plate_wrench)
     stack = build_controller_stack(
         scenario,
         initial_pose=q0,
@@ -117,6 +122,10 @@ def build_closed_loop(scenario: Scenario, *, meshcat=None, controller=None) -> C
         stack.diagram.GetOutputPort(stack_ports.FORCE_COMMAND),
         rig.diagram.GetInputPort(rig_ports.FORCE_COMMAND),
     )
+    if plate_wrench:
+        builder.ExportInput(
+            rig.diagram.GetInputPort(rig_ports.PLATE_WRENCH), rig_ports.PLATE_WRENCH
+        )
     builder.Connect(
         rig.diagram.GetOutputPort(rig_ports.MEASURED_LENGTHS),
         stack.diagram.GetInputPort(stack_ports.MEASURED_LENGTHS),

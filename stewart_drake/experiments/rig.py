@@ -10,6 +10,10 @@ cylinder-length encoders, the rate gyro and the fault stages the scenario inject
 port                   what
 =====================  ======================================================================
 ``force_command``      input, 6, N: the cylinder forces the controller commands
+``plate_wrench``       input, 6, N and N m, only when built with ``plate_wrench=True``: an
+                       external wrench on the plate, ``[fx, fy, fz, tx, ty, tz]`` in the
+                       world frame at the plate's origin
+                       (:mod:`stewart_drake.hardware.plate_wrench`)
 ``measured_lengths``   output, 6, m: the encoders as the controller reads them (faults in)
 ``angular_velocity``   output, 3, rad/s: the rate gyro
 ``query_object``       output: SceneGraph's query object, for a ``MeshcatVisualizer``
@@ -34,11 +38,13 @@ from stewart_drake.experiments.wiring import OutputRouter, export_log_sources
 from stewart_drake.hardware.actuators import Actuators, timing_for_scenario
 from stewart_drake.hardware.faults import ENCODER_KINDS, FORCE_KINDS, EncoderFaults, ForceFaults
 from stewart_drake.hardware.plant import StewartPlatform, add_stewart_platform
+from stewart_drake.hardware.plate_wrench import PlateWrench
 from stewart_drake.hardware.sensors import LengthSensor, RateGyro
 from stewart_drake.mechanism.kinematics import inverse_kinematics
 
 #: The rig's ports a controller uses (the rest are for logging).
 FORCE_COMMAND = "force_command"
+PLATE_WRENCH = "plate_wrench"
 MEASURED_LENGTHS = "measured_lengths"
 ANGULAR_VELOCITY = "angular_velocity"
 QUERY_OBJECT = "query_object"
@@ -84,11 +90,15 @@ def has_faults(scenario: Scenario, kinds) -> bool:
     return any(fault.kind in kinds for fault in scenario.faults)
 
 
-def build_rig(scenario: Scenario, *, initial_pose, live: bool = False) -> Rig:
+def build_rig(
+    scenario: Scenario, *, initial_pose, live: bool = False, plate_wrench: bool = False
+) -> Rig:
     """The rig of ``scenario`` (validated by the caller): its plant built from the plant's
     geometry (:attr:`.scenarios.Scenario.plant_geometry`, the calibration and model errors
     in), its encoders started at the lengths of ``initial_pose``. ``live``: a visualizer
-    will publish off the integrator's grid (:func:`.actuators.timing_for_scenario`)."""
+    will publish off the integrator's grid (:func:`.actuators.timing_for_scenario`).
+    ``plate_wrench``: add the ``plate_wrench`` input (an external wrench on the plate);
+    without it the rig has neither the input nor the system behind it."""
     offset = scenario.plant.sample_offset
     builder = DiagramBuilder()
     router = OutputRouter(builder)
@@ -135,6 +145,12 @@ def build_rig(scenario: Scenario, *, initial_pose, live: bool = False) -> Rig:
         plant_input = force_faults.GetInputPort("force")
         applied = applied or (force_faults, "faulty_force")
     builder.ExportInput(plant_input, FORCE_COMMAND)
+    if plate_wrench:
+        wrench = builder.AddNamedSystem("plate_wrench", PlateWrench(platform.plate.index()))
+        builder.Connect(
+            wrench.get_output_port(), platform.plant.get_applied_spatial_force_input_port()
+        )
+        builder.ExportInput(wrench.get_input_port(), PLATE_WRENCH)
     router.build()
 
     named = {"readings": (readings.get_system(), readings.get_name())}
