@@ -28,6 +28,7 @@ part of every result.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
@@ -91,13 +92,25 @@ TRANSFERS = (
 TRANSFER_BY_NAME = {t.name: t for t in TRANSFERS}
 
 
-def _positive_pair(value, name: str, units: str) -> tuple[float, float]:
+#: The largest peaks a plan accepts, (translation mm, rotation deg) on the reference and
+#: (force N, torque N m) on the plate: a frequency response is a small-signal measurement
+#: around the operating point (a 20 mm, 5 deg peak is a tenth of the four-axis scenario's
+#: travel; 1000 N is well under the cylinders' 2670 N).
+MAX_AMPLITUDE = (20.0, 5.0)
+MAX_WRENCH_AMPLITUDE = (1000.0, 100.0)
+
+
+def _small_pair(value, name: str, units: tuple[str, str], highest) -> tuple[float, float]:
     ok = (
         isinstance(value, (tuple, list))
         and len(value) == 2
-        and all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in value)
+        and all(
+            isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= top
+            for v, top in zip(value, highest)
+        )
     )
-    require(ok, name, value, f"two numbers > 0 ({units})")
+    allowed = ", ".join(f"(0, {top:g}] {unit}" for top, unit in zip(highest, units))
+    require(ok, name, list(value) if isinstance(value, tuple) else value, f"two peaks: {allowed}")
     return float(value[0]), float(value[1])
 
 
@@ -142,13 +155,15 @@ class ExcitationPlan:
 
     def validate(self) -> None:
         period_samples(self.period, SAMPLE_PERIOD)
-        low, high = _positive_pair(self.band, "band", "Hz, low < high")
+        band_ok = isinstance(self.band, (tuple, list)) and len(self.band) == 2
+        require(band_ok, "band", self.band, "two frequencies LOW < HIGH, Hz")
+        low, high = (float(v) for v in self.band)
         nyquist = 0.5 / SAMPLE_PERIOD
         require(
-            1.0 / self.period <= high and low < high < nyquist,
+            1.0 / self.period <= high and 0 < low < high < nyquist,
             "band",
             list(self.band),
-            f"low < high < {nyquist:.1f} Hz (the 3 ms loop's Nyquist frequency), holding a "
+            f"0 < low < high < {nyquist:.1f} Hz (the 3 ms loop's Nyquist frequency), holding a "
             f"whole multiple of 1 / period = {1.0 / self.period:.4g} Hz",
         )
         for name, lowest, highest in (
@@ -182,8 +197,8 @@ class ExcitationPlan:
             self.corner_frequency,
             "> 0 Hz",
         )
-        _positive_pair(self.amplitude, "amplitude", "mm, deg")
-        _positive_pair(self.wrench_amplitude, "wrench amplitude", "N, N m")
+        _small_pair(self.amplitude, "amplitude", ("mm", "deg"), MAX_AMPLITUDE)
+        _small_pair(self.wrench_amplitude, "wrench amplitude", ("N", "N m"), MAX_WRENCH_AMPLITUDE)
         require(
             0 < self.coherence_threshold < 1,
             "coherence threshold",
@@ -534,13 +549,14 @@ def measure(
     *,
     workers: int | None = None,
     scheduler: str | None = None,
+    client=None,
     in_process: bool = False,
     on_done=None,
 ) -> list[TaskResult]:
-    """Run ``tasks`` on the Dask runner (a LocalCluster of ``workers`` processes, or the
-    cluster at ``scheduler``), or one after the other in this process (``in_process``);
-    ``on_done(done, total, result)`` after each. Returns the results in the order of
-    ``tasks``."""
+    """Run ``tasks`` on the Dask runner (a LocalCluster of ``workers`` processes, the
+    cluster at ``scheduler``, or a ``distributed.Client`` already open), or one after the
+    other in this process (``in_process``); ``on_done(done, total, result)`` after each.
+    Returns the results in the order of ``tasks``."""
     results = {}
 
     def done(args, result):
@@ -567,14 +583,16 @@ def measure(
     if in_process:
         for task in tasks:
             done((task,), run_task(task))
-    else:
-        with dask_client(scheduler, workers) as client:
-            run_tasks(
-                client,
-                run_task,
-                [(task.key, (task,)) for task in tasks],
-                done,
-                failed,
-                f"freqresp-{uuid.uuid4().hex[:8]}",
-            )
+        return [results[t.key] for t in tasks if t.key in results]
+    with contextlib.ExitStack() as stack:
+        if client is None:
+            client = stack.enter_context(dask_client(scheduler, workers))
+        run_tasks(
+            client,
+            run_task,
+            [(task.key, (task,)) for task in tasks],
+            done,
+            failed,
+            f"freqresp-{uuid.uuid4().hex[:8]}",
+        )
     return [results[t.key] for t in tasks if t.key in results]
