@@ -606,6 +606,83 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def _band(text: str) -> tuple[float, float]:
+    low, sep, high = text.partition("-")
+    try:
+        band = (float(low), float(high))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not LOW-HIGH in Hz, e.g. 0.3-150")
+    if not sep or not 0 < band[0] < band[1]:
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed 0 < LOW < HIGH (Hz)")
+    return band
+
+
+def _pair(text: str) -> tuple[float, float]:
+    values = _numbers(text)
+    if len(values) != 2 or not all(v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed two numbers > 0, A,B")
+    return values[0], values[1]
+
+
+def _names(text: str) -> list[str]:
+    return [v.strip() for v in text.split(",") if v.strip()]
+
+
+def cmd_freqresp(args) -> int:
+    from dataclasses import replace
+
+    from stewart_drake.analysis.frequency_response_report import (
+        default_out_dir,
+        summary_table,
+        write_frequency_response,
+    )
+    from stewart_drake.analysis.frequency_response_runs import ExcitationPlan
+
+    _, scenario = _load(args)
+    options = {
+        "band": args.band,
+        "amplitude": args.amplitude,
+        "wrench_amplitude": args.wrench_amplitude,
+        "lines": args.lines,
+        "period": args.period,
+        "realizations": args.realizations,
+        "coherence_threshold": args.coherence,
+    }
+    plan = replace(ExcitationPlan(), **{k: v for k, v in options.items() if v is not None})
+    out = Path(args.out) if args.out else default_out_dir(scenario.name)
+    total = len(args.axes) * len(args.controllers) * 2
+    bar = ProgressBar(total, f"freqresp {scenario.name}")
+
+    def done(n, total, result):
+        note = f"{result.key}: {result.status} ({result.wall_time_s:.1f} s)"
+        bar.update(n, note=note, count=f"{n}/{total} runs")
+
+    try:
+        summary = write_frequency_response(
+            scenario,
+            out,
+            plan=plan,
+            axes=args.axes,
+            controllers=args.controllers,
+            operating_point=args.operating_point,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            figure_format=args.figure_format,
+            on_done=done,
+        )
+    finally:
+        bar.close()
+    print(summary_table(summary))
+    print(f"report: {out / 'report.md'}; data: {out / 'frequency_response.json'}, CSV, figures")
+    failed = [r for r in summary["runs"] if r["status"] != "completed"]
+    for run in failed:
+        print(
+            f"{run['axis']} {run['controller']} {run['kind']}: {run['status']} {run['message']}",
+            file=sys.stderr,
+        )
+    return RUN_FAILED if failed else 0
+
+
 # ------------------------------------------------------------------------------------------
 def cmd_study(args) -> int:
     from stewart_drake.studies import load_study, run_study
@@ -1059,6 +1136,93 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", metavar="DIR", help="folder for --plot (default: results/<name>_trajectory)"
     )
     p.set_defaults(func=cmd_trajectory)
+
+    p = sub.add_parser(
+        "freqresp",
+        help="closed-loop frequency responses per task axis and controller, on Dask",
+        description="Per task axis and controller, a multisine of stated small amplitude "
+        "on the reference and, in a second run, as a wrench on the plate, around the "
+        "scenario's operating point (its command's pose at t = 0), the other axes held: "
+        "reference -> pose, plate wrench -> pose (compliance) and true -> estimated pose, "
+        "with coherence; bandwidth, resonance peak and phase at 1 Hz; JSON, CSV, report.md "
+        "and a Bode figure per axis (docs/frequency_response.md).",
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file or paper scenario name")
+    p.add_argument(
+        "--axes",
+        type=_names,
+        default=["x", "y", "z", "roll", "pitch", "yaw"],
+        metavar="AXIS,...",
+        help="task axes to excite (default: all six)",
+    )
+    p.add_argument(
+        "--controllers",
+        type=_names,
+        default=list(PAPER_CONTROLLERS),
+        metavar="NAME,...",
+        help=f"controllers, of the paper's {', '.join(PAPER_CONTROLLERS)} (default: all "
+        "four, the scenario's gains kept)",
+    )
+    p.add_argument(
+        "--band", type=_band, metavar="LOW-HIGH", help="frequency band, Hz (default 0.3-150)"
+    )
+    p.add_argument(
+        "--amplitude",
+        type=_pair,
+        metavar="MM,DEG",
+        help="peak of the reference multisine: mm on x, y, z and deg on roll, pitch, yaw "
+        "(default 5,1.5; a small signal: a larger peak is refused, naming the range)",
+    )
+    p.add_argument(
+        "--wrench-amplitude",
+        type=_pair,
+        metavar="N,NM",
+        help="peak of the wrench on the plate: N on x, y, z and N m on roll, pitch, yaw "
+        "(default 100,10; refused above its range, as --amplitude)",
+    )
+    p.add_argument(
+        "--lines", type=_count, metavar="N", help="excited lines requested in the band (30)"
+    )
+    p.add_argument(
+        "--period",
+        type=_positive,
+        metavar="S",
+        help="multisine period, s: a whole number of 3 ms samples; its inverse is the line "
+        "spacing (default 3)",
+    )
+    p.add_argument(
+        "--realizations",
+        type=_count,
+        metavar="N",
+        help="multisines of independent random phases per run, pooled (default 4)",
+    )
+    p.add_argument(
+        "--coherence",
+        type=_positive,
+        metavar="C",
+        help="coherence threshold of the lines the metrics use, in (0, 1) (default 0.99)",
+    )
+    p.add_argument(
+        "--operating-point",
+        type=_numbers,
+        metavar="X,Y,Z,ROLL,PITCH,YAW",
+        help="offset from home, mm and deg (default: the command's pose at t = 0)",
+    )
+    p.add_argument(
+        "--workers",
+        type=_count,
+        metavar="N",
+        help="LocalCluster worker processes (default: one per core)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a running Dask scheduler, e.g. tcp://127.0.0.1:8786 (default: a LocalCluster)",
+    )
+    _add_set(p)
+    _add_figure_format(p)
+    p.add_argument("--out", metavar="DIR", help="output folder (default: results/<name>_freqresp)")
+    p.set_defaults(func=cmd_freqresp)
     return parser
 
 
