@@ -236,7 +236,9 @@ def report_markdown(summary: dict) -> str:
         "Best linear approximation at the stated amplitudes (docs/frequency_response.md). "
         f"Metrics from the lines whose coherence exceeds {c:g}.",
         "",
-        f"- operating point (offset from home): {point}",
+        f"- operating point: {summary['operating_point']['label']} (offsets from home: "
+        + ", ".join(f"{name} {value:g}" for name, value in point.items())
+        + ")",
         f"- reference multisine peak: {a['reference_peak']['translation_mm']:g} mm "
         f"(x, y, z), {a['reference_peak']['rotation_deg']:g} deg (roll, pitch, yaw); "
         f"plate wrench peak: {a['wrench_peak']['force_n']:g} N, "
