@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -134,6 +136,9 @@ with folder_lock(sys.argv[1]):
 """
 
 
+HOLD_COMMAND_PART = "sys.stdin.readline() '"  # the end of `python -c HOLD`, on one line
+
+
 def test_a_second_writer_is_refused_naming_the_holder(tmp_path, capsys):
     from stewart_drake import cli
 
@@ -147,11 +152,13 @@ def test_a_second_writer_is_refused_naming_the_holder(tmp_path, capsys):
     )
     try:
         assert holder.stdout.readline().strip() == "locked"
-        with pytest.raises(
-            ConfigurationError, match=f"in use: another run \\(process {holder.pid}\\)"
-        ):
+        with pytest.raises(ConfigurationError) as refused:
             with folder_lock(out):
                 pass
+        line = str(refused.value)
+        named = f"is in use: process {holder.pid} on {socket.gethostname()} (started 20"
+        assert named in line and f"{HOLD_COMMAND_PART} {out}) is writing it" in line, line
+        assert "\n" not in line
         assert (
             cli.main(
                 [
@@ -177,6 +184,107 @@ def test_a_second_writer_is_refused_naming_the_holder(tmp_path, capsys):
         with folder_lock(out):
             assert results.lock_path(out).exists()
     assert not results.lock_path(out).exists()
+
+
+def test_a_killed_holders_lock_is_taken_over_with_a_note_naming_it(tmp_path):
+    """SIGKILL leaves the lock file with its holder's record (the kernel drops the flock
+    itself): the next writer takes it over, told whose it was, and holds it as its own."""
+    out = tmp_path / "run"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD, str(out)],
+        text=True,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        env=dict(os.environ, PYTHONPATH=str(REPO)),
+    )
+    assert holder.stdout.readline().strip() == "locked"
+    holder.send_signal(signal.SIGKILL)
+    holder.wait(timeout=30)
+    assert json.loads(results.lock_path(out).read_text())["pid"] == holder.pid  # left
+    notes = []
+    with folder_lock(out, notify=notes.append):
+        record = json.loads(results.lock_path(out).read_text())
+        assert record["pid"] == os.getpid() and record["host"] == socket.gethostname()
+    assert len(notes) == 1 and f"process {holder.pid} on {socket.gethostname()}" in notes[0]
+    assert "no longer running" in notes[0]
+    assert not results.lock_path(out).exists()
+    with folder_lock(out, notify=notes.append):  # nothing left behind: no note
+        pass
+    assert len(notes) == 1
+
+
+def test_a_lock_left_by_a_process_of_another_host_is_refused_naming_its_file(tmp_path):
+    """On a shared file system a record of another host cannot be checked from here: it
+    is refused (naming the file to remove), never taken over."""
+    out = tmp_path / "run"
+    record = {"pid": 4242, "host": "another-host", "started": "2026-01-01T00:00:00Z"}
+    results.lock_path(out).write_text(json.dumps(record | {"command": "stewart-drake study"}))
+    with pytest.raises(ConfigurationError) as refused:
+        with folder_lock(out):
+            pass
+    line = str(refused.value)
+    assert "process 4242 on another-host (started 2026-01-01T00:00:00Z; command: " in line
+    assert str(results.lock_path(out)) in line and results.lock_path(out).exists()
+
+
+SAVE_REPEATEDLY = """
+import sys, time
+from stewart_drake.experiments.runner import RunResult, save_results
+from stewart_drake.experiments.scenarios import load_scenario
+from stewart_drake.framework.errors import ConfigurationError
+import numpy as np
+out, seconds = sys.argv[1], float(sys.argv[2])
+scenario = load_scenario(text="{name: short, duration: 0.3, logging: {metrics_start: 0.1}}")
+result = RunResult(scenario, "completed", "", {"time": np.zeros(3)},
+                   {"status": "completed", "controller": "RNTC"}, 0.0, 0.3)
+print("ready", flush=True)
+sys.stdin.readline()
+saved = refused = 0
+errors = []
+end = time.monotonic() + seconds
+while time.monotonic() < end:
+    try:
+        save_results(result, out)
+        saved += 1
+    except ConfigurationError as error:
+        if "is in use" in str(error):  # the other one holds the lock: a refusal, not an error
+            refused += 1  # and try again at once
+        else:
+            errors.append(str(error))
+    except OSError as error:
+        errors.append(repr(error))
+print(saved, refused, len(errors), errors[:3], flush=True)
+"""
+
+
+def test_two_processes_saving_into_one_folder_get_no_spurious_error(tmp_path):
+    """Two processes saving into one folder as fast as they can for 4 s: each save is
+    either done or refused because the other holds the lock; none fails because it looked
+    at the folder between the other's two renames (the check is made under the lock)."""
+    out = tmp_path / "run"
+    savers = [
+        subprocess.Popen(
+            [sys.executable, "-c", SAVE_REPEATEDLY, str(out), "4"],
+            text=True,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=dict(os.environ, PYTHONPATH=str(REPO)),
+        )
+        for _ in range(2)
+    ]
+    for saver in savers:
+        assert saver.stdout.readline().strip() == "ready"
+    for saver in savers:  # both start together
+        saver.stdin.write("\n")
+        saver.stdin.flush()
+    reports = [saver.communicate(timeout=120)[0].split(maxsplit=3) for saver in savers]
+    saved = [int(r[0]) for r in reports]
+    refused = [int(r[1]) for r in reports]
+    assert all(n > 5 for n in saved), reports  # both saved, again and again
+    assert sum(refused) > 0, reports  # and met each other's lock
+    assert [int(r[2]) for r in reports] == [0, 0], reports
+    assert json.loads((out / "summary.json").read_text())["status"] == "completed"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no temporary is left
 
 
 STAGE_AND_HOLD = """

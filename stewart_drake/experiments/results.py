@@ -7,8 +7,11 @@
   ``previous/``, and whatever the manifest's ``files`` list names). Anything else is
   refused, naming the files, so a user's folder is never replaced.
 - **One writer at a time.** :func:`folder_lock` takes an ``fcntl`` lock on
-  ``.<name>.lock`` beside the folder; a second run into the same folder is refused with a
-  message naming the process that holds it. The lock file is removed on release.
+  ``.<name>.lock`` beside the folder (runs, the reproduction job, studies, reports); a
+  second writer into the same folder is refused with a message naming the process that
+  holds it (id, host, start time, command). The lock file is removed on release; one left
+  by a killed process is taken over with a note. A writer checks the folder's content
+  under the lock (:func:`locked_results_folder`).
 - **Atomic.** Results are written into a temporary folder beside the target
   (:func:`staging_folder`) that then takes its name (:func:`publish`); single files go
   through :func:`write_atomically`. A reader sees the old results or the new ones, never
@@ -27,8 +30,13 @@ import fcntl
 import json
 import os
 import re
+import shlex
 import shutil
+import socket
+import stat
+import sys
 import tempfile
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -217,18 +225,23 @@ def foreign_entries(folder) -> list[str]:
     return [e for p in entries for e in _foreign_entry(p, known, job)]
 
 
-def check_results_folder(out_dir, option: str = "--out") -> Path:
-    """Refuse, before any simulation, an output path that is a file, lies under a file,
-    cannot be created, or holds files that no run wrote (naming them)."""
+def check_results_path(out_dir, option: str = "--out") -> Path:
+    """Refuse an output path that is a file, lies under a file or whose parent folder
+    cannot be created (it is created); what the folder holds is not looked at."""
     out_dir = Path(out_dir)
     for ancestor in [out_dir, *out_dir.parents]:
-        if ancestor.exists() or ancestor.is_symlink():
-            if not ancestor.is_dir():
-                what = "this path" if ancestor == out_dir else f"{str(ancestor)!r}"
-                raise ConfigurationError(
-                    f"{option} = {str(out_dir)!r} is invalid: {what} is a file, not a folder"
-                )
-            break
+        try:  # one stat: a folder another process renames meanwhile is never seen half
+            is_folder = stat.S_ISDIR(ancestor.stat().st_mode)
+        except (FileNotFoundError, NotADirectoryError):
+            if not ancestor.is_symlink():
+                continue
+            is_folder = False  # a link to nothing
+        if not is_folder:
+            what = "this path" if ancestor == out_dir else f"{str(ancestor)!r}"
+            raise ConfigurationError(
+                f"{option} = {str(out_dir)!r} is invalid: {what} is a file, not a folder"
+            )
+        break
     try:
         out_dir.parent.mkdir(parents=True, exist_ok=True)
     except OSError as error:
@@ -236,6 +249,16 @@ def check_results_folder(out_dir, option: str = "--out") -> Path:
             f"{option} = {str(out_dir)!r} is invalid: cannot create its "
             f"parent folder ({error.strerror})"
         ) from None
+    return out_dir
+
+
+def check_results_folder(out_dir, option: str = "--out") -> Path:
+    """Refuse, before any simulation, an output path that is a file, lies under a file,
+    cannot be created, is not writable, or holds files that no run wrote (naming them).
+    Checked while another process may write the folder, the answer can be that of a
+    moment between two of its renames: a writer checks under the lock
+    (:func:`locked_results_folder`)."""
+    out_dir = check_results_path(out_dir, option)
     if not os.access(out_dir.parent, os.W_OK) or (
         out_dir.is_dir() and not os.access(out_dir, os.W_OK)
     ):
@@ -266,10 +289,69 @@ def lock_path(out_dir) -> Path:
     return out_dir.with_name(f".{out_dir.name}.lock")
 
 
+def _holder_record() -> dict:
+    """Who holds a lock: written into the lock file, named to whoever is refused."""
+    command = " ".join(shlex.join(getattr(sys, "orig_argv", sys.argv)).split())  # one line
+    return {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "command": command if len(command) <= 300 else command[:297] + "...",
+    }
+
+
+def _read_holder(fd: int) -> dict | None:
+    """The record in an open lock file (None when empty; a bare process id, as older
+    versions wrote, is read as one)."""
+    text = os.pread(fd, 4096, 0).decode(errors="replace").strip()
+    if not text:
+        return None
+    try:
+        record = json.loads(text)
+    except ValueError:
+        record = None
+    if isinstance(record, dict):
+        return record
+    return {"pid": text.split()[0]}
+
+
+def describe_holder(record: dict | None) -> str:
+    """``process 1234 on host (started 2026-01-01T12:00:00Z; command: stewart-drake ...)``"""
+    if record is None:
+        return "a process that is starting"
+    text = f"process {record.get('pid', '?')}"
+    if record.get("host"):
+        text += f" on {record['host']}"
+    details = [f"started {record['started']}"] if record.get("started") else []
+    details += [f"command: {record['command']}"] if record.get("command") else []
+    return text + (f" ({'; '.join(details)})" if details else "")
+
+
+def _running_here(record: dict) -> bool:
+    """Whether a process of the record's id runs on this host now."""
+    try:
+        os.kill(int(record["pid"]), 0)
+    except (ValueError, KeyError, ProcessLookupError):
+        return False
+    except PermissionError:  # exists, another user's
+        return True
+    return True
+
+
+def _note(message: str) -> None:
+    print(f"note: {message}", file=sys.stderr, flush=True)
+
+
 @contextmanager
-def folder_lock(out_dir, option: str = "--out"):
-    """Hold the lock of ``out_dir`` (reentrant in one process); refuse, with the holder's
-    process id, when another process holds it."""
+def folder_lock(out_dir, option: str = "--out", notify=_note):
+    """Hold the lock of ``out_dir`` (reentrant in one process); refuse, naming the holder
+    (process id, host, start time, command), when another process holds it.
+
+    The lock is an ``fcntl.flock`` on ``.<name>.lock`` beside the folder: the kernel
+    releases it when its process ends, however it ends. A lock file left with a record by
+    a process of this host that ended without removing it (killed) is taken over, and
+    ``notify`` is told whose it was; one left by a process of another host (a shared file
+    system) is refused, naming the file to remove once that process is known to be gone."""
     key = Path(os.path.abspath(out_dir))
     if key in _HELD:
         _HELD[key] += 1
@@ -285,12 +367,12 @@ def folder_lock(out_dir, option: str = "--out"):
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as error:
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            holder = _read_holder(fd)
             os.close(fd)
             if error.errno in (errno.EAGAIN, errno.EACCES):
                 raise ConfigurationError(
-                    f"{option} = {str(out_dir)!r} is in use: another run (process {holder}) "
-                    "is writing it; wait for it to finish or choose another folder"
+                    f"{option} = {str(out_dir)!r} is in use: {describe_holder(holder)} is "
+                    "writing it; wait for it to finish or choose another folder"
                 ) from None
             raise
         try:  # the holder before us may have removed the file we opened: then retry
@@ -300,8 +382,22 @@ def folder_lock(out_dir, option: str = "--out"):
         if same:
             break
         os.close(fd)
+    stale = _read_holder(fd)  # a record here: its writer ended without removing it
+    if stale is not None and stale.get("host") not in (None, socket.gethostname()):
+        os.close(fd)  # another host's process: nothing here can tell whether it ended
+        raise ConfigurationError(
+            f"{option} = {str(out_dir)!r} is in use: {describe_holder(stale)} holds its "
+            f"lock file {str(path)!r} on another host; remove that file once that process "
+            "is known to have ended"
+        )
     os.ftruncate(fd, 0)
-    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    os.pwrite(fd, (json.dumps(_holder_record()) + "\n").encode(), 0)
+    if stale is not None and notify is not None:
+        gone = "no longer holds it" if _running_here(stale) else "is no longer running"
+        notify(
+            f"{option} = {str(out_dir)!r}: took over the lock left by "
+            f"{describe_holder(stale)}, which {gone}"
+        )
     _HELD[key] = 1
     try:
         yield
@@ -311,3 +407,15 @@ def folder_lock(out_dir, option: str = "--out"):
             path.unlink(missing_ok=True)  # while still locked: nobody else holds this inode
         finally:
             os.close(fd)
+
+
+@contextmanager
+def locked_results_folder(out_dir, option: str = "--out"):
+    """Hold the lock of ``out_dir``, then check it (:func:`check_results_folder`): a
+    folder another process is publishing into is seen only once that process is done
+    (checked before the lock, it could be caught between two renames and look foreign).
+    Yields ``out_dir`` as a Path."""
+    out_dir = Path(out_dir)
+    check_results_path(out_dir, option)  # a file in the way: refused before any lock file
+    with folder_lock(out_dir, option):
+        yield check_results_folder(out_dir, option)

@@ -26,7 +26,7 @@ from stewart_drake.experiments.margins import scenario_margins
 from stewart_drake.experiments.metrics import summarize
 from stewart_drake.experiments.results import (
     check_results_folder,
-    folder_lock,
+    locked_results_folder,
     publish,
     staging_folder,
 )
@@ -148,8 +148,7 @@ def run_scenario(
     html_replay = scenario.logging.save_html_replay if html_replay is None else html_replay
     with contextlib.ExitStack() as stack:
         if out_dir is not None:
-            check_output_dir(out_dir)
-            stack.enter_context(folder_lock(out_dir))
+            stack.enter_context(locked_results_folder(out_dir))
         return _run(scenario, out_dir, meshcat, progress, html_replay, controller)
 
 
@@ -306,8 +305,7 @@ def save_results(result: RunResult, out_dir, replay_html: str | None = None) -> 
     its name, so a reader sees the old results or the complete new ones, never a part (the
     old folder is moved aside first and put back if the move fails; an interrupted run
     keeps it as ``previous/``, see :func:`.results.publish`)."""
-    out_dir = check_output_dir(out_dir)
-    with folder_lock(out_dir):
+    with locked_results_folder(out_dir) as out_dir:  # checked under the lock
         tmp = staging_folder(out_dir)
         try:
             np.savez_compressed(tmp / "logs.npz", **result.logs)
