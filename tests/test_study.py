@@ -319,6 +319,10 @@ def test_a_real_scheduler_and_two_workers_give_the_local_rows(tmp_path, friction
             "scenario.uncertainty.parameters[0].kndi",
         ),
         ("scenario: {durration: 1.0}\n", "scenario.durration"),
+        # the name becomes results/studies/<name>: held to a scenario name's rule
+        ("study: {name: '..'}\n", "study.name = '..' is invalid"),
+        ("study: {name: '../elsewhere'}\n", "study.name"),
+        ("study: {name: '.hidden'}\n", "study.name"),
     ],
 )
 def test_bad_input_is_one_line_naming_the_key_before_any_run(tmp_path, text, key):
@@ -361,6 +365,68 @@ def test_the_cli_refuses_bad_input_with_exit_2_and_writes_nothing(tmp_path, text
     assert done.returncode == 2 and key in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_a_study_named_dot_dot_without_out_writes_nothing_into_results(tmp_path):
+    """``study: {name: ..}`` and no --out would be results/studies/.. = results/ itself:
+    refused in one line before anything is written."""
+    path = tmp_path / "dots.yaml"
+    path.write_text(
+        "study: {name: '..', samples: 1, controllers: [RNTC]}\n"
+        "scenario: {duration: 0.3, logging: {metrics_start: 0.1}}\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-m", "stewart_drake.cli", "study", str(path)],
+        cwd=tmp_path,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 2, done.stderr
+    assert "study.name = '..' is invalid" in done.stderr
+    assert "results/studies/<name>" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dots.yaml"]
+
+
+def test_a_second_study_into_a_folder_in_use_is_refused_naming_the_holder(tmp_path, client):
+    """While a study writes its folder, another study into it and the same study again
+    (each a ``stewart-drake study`` process, started together) are refused with one line
+    naming the holder (this process: id, host, start time, command); the folder ends
+    with the first study's manifest and rows only."""
+    first, second = study_file(tmp_path, name="first"), study_file(tmp_path, "second", seed=5)
+    out = tmp_path / "out"
+    answers = []
+
+    def start_the_others(done, total, row):
+        if answers:
+            return
+        others = [
+            subprocess.Popen(
+                [sys.executable, "-m", "stewart_drake.cli", "study", str(p), "--out", str(out)],
+                env=ENV,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            for p in (second, first)
+        ]
+        answers.extend((p.wait(timeout=300), p.stderr.read()) for p in others)
+
+    result = run_study(first, out, client=client, report=False, progress=start_the_others)
+    holder = f"process {os.getpid()} on {socket.gethostname()} (started 20"
+    for code, stderr in answers:
+        assert code == 2, stderr
+        assert len(stderr.strip().splitlines()) == 1, stderr
+        assert f"--out = '{out}' is in use: {holder}" in stderr, stderr
+        assert "; command: " in stderr
+    assert len(answers) == 2 and result.statuses == {"completed": 4}
+    assert json.loads((out / "study.json").read_text())["name"] == "first"
+    assert [(r["sample"], r["controller"]) for r in rows(out)] == [
+        (k, c) for k in range(2) for c in ("RNTC", "PIDFFC")
+    ]
+    assert not (tmp_path / ".out.lock").exists()  # released
 
 
 def test_the_store_refuses_a_folder_holding_anything_else(tmp_path):

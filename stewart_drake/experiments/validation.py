@@ -145,15 +145,16 @@ def check_simulator(config, prefix: str = "simulator") -> None:
     )
 
 
-def check_name(name) -> None:
-    """The scenario's name: it becomes the folder results/<name>_<controller>, so it is
-    refused (never rewritten) unless it stays inside results/."""
+def check_name(name, field: str = "name", folder: str = "results/<name>_<controller>") -> None:
+    """A name that becomes a folder (a scenario's: ``results/<name>_<controller>``; a
+    study's: ``results/studies/<name>``): refused (never rewritten) unless it stays inside
+    its parent folder."""
     require(
         isinstance(name, str) and NAME_PATTERN.fullmatch(name) is not None and ".." not in name,
-        "name",
+        field,
         name,
         "1-100 letters, digits, '_', '-' or '.', starting with a letter or digit, without "
-        "'..' or path separators (it names the folder results/<name>_<controller>)",
+        f"'..' or path separators (it names the folder {folder})",
     )
 
 

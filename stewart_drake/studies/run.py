@@ -11,6 +11,7 @@ from pathlib import Path
 
 from stewart_drake.experiments.batch import dask_client, run_tasks
 from stewart_drake.experiments.figure_files import check_figure_format
+from stewart_drake.experiments.results import check_results_path, folder_lock
 from stewart_drake.studies.execution import failed_row, run_row, study_tasks
 from stewart_drake.studies.sampling import draw_sample, draw_samples
 from stewart_drake.studies.spec import Study, load_study
@@ -67,10 +68,27 @@ def run_study(
     check_figure_format(figure_format)
     drawn = draw_samples(study)  # every sample checked before anything is written
     out_dir = Path(out_dir) if out_dir is not None else default_out_dir(study)
-    if study.calibration is not None:
-        return _run_calibration_study(
-            study, drawn, out_dir, scheduler, workers, progress, report, client
+    with study_folder_lock(out_dir):
+        if study.calibration is not None:
+            return _run_calibration_study(
+                study, drawn, out_dir, scheduler, workers, progress, report, client
+            )
+        return _run_into(
+            study, drawn, out_dir, scheduler, workers, progress, report, client, figure_format
         )
+
+
+@contextlib.contextmanager
+def study_folder_lock(out_dir):
+    """Hold the lock of a study's folder (:func:`.results.folder_lock`, the one lock of every
+    results folder) from its check to its report: a second study into it, or the same one
+    again, is refused naming the process that holds it."""
+    check_results_path(out_dir)  # a file in the way: refused before any lock file
+    with folder_lock(out_dir):
+        yield
+
+
+def _run_into(study, drawn, out_dir, scheduler, workers, progress, report, client, figure_format):
     store = ResultStore(out_dir, study)
     done = store.done_pairs()
     controllers = study.config.controllers
@@ -160,8 +178,12 @@ def write_sample_files(study: Study, out_dir, indices) -> list[tuple[Path, str]]
     (the study's folder, created or checked like the store); returns ``(path, the command
     that reruns it)`` for each."""
     out_dir = Path(out_dir)
-    ResultStore(out_dir, study)  # refuses a folder that is not this study's
-    folder = out_dir / "samples"
+    with study_folder_lock(out_dir):
+        ResultStore(out_dir, study)  # refuses a folder that is not this study's
+        return _write_samples(study, out_dir / "samples", indices)
+
+
+def _write_samples(study: Study, folder: Path, indices) -> list[tuple[Path, str]]:
     folder.mkdir(exist_ok=True)
     written = []
     for k in indices:

@@ -36,7 +36,7 @@ from stewart_drake.experiments.scenarios import (
     load_scenario,
     paper_scenarios,
 )
-from stewart_drake.experiments.validation import explain_refusal
+from stewart_drake.experiments.validation import check_name, explain_refusal
 from stewart_drake.framework.errors import ConfigurationError, require
 
 MAX_SAMPLES = 1_000_000
@@ -53,12 +53,7 @@ class StudyConfig:
     seed: int = 0
 
     def validate(self, prefix: str = "study") -> None:
-        require(
-            bool(self.name) and "/" not in self.name,
-            f"{prefix}.name",
-            self.name,
-            "a non-empty name without '/'",
-        )
+        check_name(self.name, f"{prefix}.name", "results/studies/<name>")
         names = controller_names()
         require(
             len(self.controllers) > 0 and len(set(self.controllers)) == len(self.controllers),
