@@ -186,6 +186,79 @@ def test_malformed_csv_is_refused_naming_file_and_line(geometry, tmp_path, conte
     assert f"{path}{line}" in str(error.value)
 
 
+def _home_table(path, times, geometry) -> None:
+    rows = ["t,x,y,z,roll,pitch,yaw"] + [
+        ",".join(f"{v:.17g}" for v in (t, *geometry.home_pose)) for t in times
+    ]
+    path.write_text("\n".join(rows) + "\n")
+
+
+def _validate(tmp_path, capsys, table, **command) -> tuple[int, str]:
+    """``stewart-drake validate`` of a 3 s scenario on ``table``: (exit code, stderr)."""
+    import yaml
+
+    from stewart_drake import cli
+
+    scenario = tmp_path / "scenario.yaml"
+    scenario.write_text(
+        yaml.safe_dump({"duration": 3.0, "command": {"csv_file": str(table)} | command})
+    )
+    code = cli.main(["validate", str(scenario)])
+    return code, capsys.readouterr().err
+
+
+def test_a_binary_csv_is_one_line_naming_the_file_before_any_run(tmp_path, capsys):
+    table = tmp_path / "poses.csv"
+    table.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe\x80" * 20)
+    code, err = _validate(tmp_path, capsys, table)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"command.csv_file = '{table}' is invalid: allowed a UTF-8 text table" in err
+    assert "t,x,y,z,roll,pitch,yaw" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    "times, named, allowed",
+    [
+        ((0.5, 1.0, 2.0, 3.0), ":2 t = 0.5 is invalid", "allowed 0 s (the first pose"),
+        ((-0.1, 1.0, 2.0, 3.0), ":2 t = -0.1 is invalid", "allowed 0 s (the first pose"),
+        ((0.0, 2.0, 1.0, 3.0), ":4 t = 1.0 is invalid", "(strictly increasing)"),
+        ((0.0, 1.0, 2.0), ": last t = 2.0 is invalid", ">= duration = 3 s (the table"),
+    ],
+)
+def test_a_table_that_does_not_cover_the_run_is_one_line_before_any_run(
+    geometry, tmp_path, capsys, times, named, allowed
+):
+    """A table must cover [0, duration]: start at exactly 0, increase, end at or after
+    the duration (or say csv_hold_last_pose); before, each was clamped without a word."""
+    table = tmp_path / "poses.csv"
+    _home_table(table, times, geometry)
+    code, err = _validate(tmp_path, capsys, table)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"{table}{named}: allowed" in err and allowed in err, err
+
+
+def test_a_table_that_ends_early_is_held_at_its_last_pose_when_the_scenario_says_so(
+    geometry, tmp_path, capsys
+):
+    table = tmp_path / "poses.csv"
+    times = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
+    poses = np.tile(geometry.home_pose, (5, 1))
+    poses[:, 2] += np.array([0.0, 1.0, 2.0, 2.0, 2.0]) * 1e-3
+    rows = ["t,x,y,z,roll,pitch,yaw"] + [
+        ",".join(f"{v:.17g}" for v in (t, *q)) for t, q in zip(times, poses)
+    ]
+    table.write_text("\n".join(rows) + "\n")
+    code, err = _validate(tmp_path, capsys, table)
+    assert code == 2 and "csv_hold_last_pose: true" in err
+    assert _validate(tmp_path, capsys, table, csv_hold_last_pose=True)[0] == 0
+    held = trajectory(CommandConfig(csv_file=str(table), csv_hold_last_pose=True), geometry)
+    q, qd, qdd = held.evaluate(np.array([2.5, 3.0]))
+    np.testing.assert_allclose(q, np.tile(poses[-1], (2, 1)), atol=1e-15)
+    assert not qd.any() and not qdd.any()
+    with pytest.raises(ConfigurationError, match="command.csv_hold_last_pose"):
+        CommandConfig(csv_file=str(table), csv_hold_last_pose="yes").validate()
+
+
 def test_missing_csv_is_refused(geometry, tmp_path):
     missing = str(tmp_path / "nowhere.csv")
     with pytest.raises(ConfigurationError, match="nowhere.csv"):

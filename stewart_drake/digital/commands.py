@@ -101,11 +101,13 @@ class Sinusoid(SelfChecking):
 class CommandConfig(SelfChecking):
     """A command around the home pose: sinusoids, an optional pose table and terms.
 
-    ``csv_file``: a CSV with header ``t,x,y,z,roll,pitch,yaw`` holding **absolute** poses,
-    in s and the ``csv_units`` (``m/rad``, the default that older tables were written in,
-    or ``mm/deg``), at least 3 rows with strictly increasing t; it is interpolated by a C2
-    cubic spline (not-a-knot ends) and held at its first/last pose outside its time range
-    (so end it at rest). Sinusoids, if any, are added to it. ``terms``: steps, ramps,
+    ``csv_file``: a UTF-8 CSV with header ``t,x,y,z,roll,pitch,yaw`` holding **absolute**
+    poses, in s and the ``csv_units`` (``m/rad``, the default that older tables were written
+    in, or ``mm/deg``), at least 3 rows with strictly increasing t from exactly 0; it is
+    interpolated by a C2 cubic spline (not-a-knot ends). It must cover the run: its last t
+    at least the scenario's duration, unless ``csv_hold_last_pose`` is true, which holds
+    its last pose (at rest) from its end on (:func:`check_pose_table`). Sinusoids, if any,
+    are added to it. ``terms``: steps, ramps,
     waypoints, chirps, multisines and offsets (:mod:`.trajectories`, each named by its YAML
     tag, ``!Step`` ...), added too. ``fade_in`` (s): length of the quintic envelope
     ``e = 10 s^3 - 15 s^4 + 6 s^5``, ``s = t / fade_in``, applied to the offset from home; 0
@@ -115,6 +117,7 @@ class CommandConfig(SelfChecking):
     sinusoids: list[Sinusoid] = field(default_factory=list)
     csv_file: str = ""
     csv_units: str = CSV_UNITS[0]
+    csv_hold_last_pose: bool = False
     fade_in: float = 0.0
     terms: list[typing.Union[TERM_TYPES]] = field(default_factory=list)
 
@@ -135,6 +138,12 @@ class CommandConfig(SelfChecking):
             "command.csv_units",
             self.csv_units,
             f"{' or '.join(CSV_UNITS)} (the pose table's positions and angles)",
+        )
+        require(
+            isinstance(self.csv_hold_last_pose, bool),
+            "command.csv_hold_last_pose",
+            self.csv_hold_last_pose,
+            "true or false (hold the table's last pose once it ends)",
         )
         require(
             _finite(self.fade_in) and self.fade_in >= 0, "command.fade_in", self.fade_in, ">= 0 s"
@@ -182,13 +191,33 @@ def load_pose_table(path: str, units: str = CSV_UNITS[0]) -> tuple[np.ndarray, n
     """Read a ``t,x,y,z,roll,pitch,yaw`` CSV: times (N,) and absolute poses (N, 6) in m and
     rad (the table in ``units``: ``m/rad`` or ``mm/deg``).
 
-    Blank lines are skipped. Any problem raises ConfigurationError naming file and line.
+    Blank lines are skipped. Any problem (not UTF-8 text, a bad header or row, a time that
+    is negative, not increasing, or a first time other than 0) raises ConfigurationError
+    naming file and line. Whether it covers a run: :func:`check_pose_table`.
     """
     require(units in CSV_UNITS, "command.csv_units", units, " or ".join(CSV_UNITS))
     file = Path(path)
     require(file.is_file(), "command.csv_file", path, "an existing CSV file")
+    try:
+        times, poses = _read_rows(file, path)
+    except UnicodeDecodeError as error:
+        raise ConfigurationError(
+            f"command.csv_file = {path!r} is invalid: allowed a UTF-8 text table "
+            f"{','.join(CSV_HEADER)} (byte {error.start} is not text: {error.reason})"
+        ) from None
+    except csv.Error as error:
+        raise ConfigurationError(
+            f"command.csv_file = {path!r} is invalid: allowed a comma-separated text table "
+            f"{','.join(CSV_HEADER)} ({error})"
+        ) from None
+    require(len(times) >= 3, f"{path} rows", len(times), ">= 3 poses (cubic spline)")
+    poses = np.array(poses)
+    return np.array(times), poses if units == "m/rad" else poses * SI_PER_UNIT
+
+
+def _read_rows(file: Path, path: str) -> tuple[list, list]:
     times, poses = [], []
-    with file.open(newline="") as stream:
+    with file.open(newline="", encoding="utf-8") as stream:
         reader = csv.reader(stream)
         header = next(reader, None)
         names = tuple(cell.strip() for cell in header) if header else None
@@ -210,6 +239,13 @@ def load_pose_table(path: str, units: str = CSV_UNITS[0]) -> tuple[np.ndarray, n
                     f"{where} row = {row!r} is invalid: allowed numbers only"
                 ) from None
             require(all(math.isfinite(v) for v in values), f"{where} row", row, "finite numbers")
+            if not times:
+                require(
+                    values[0] == 0.0,
+                    f"{where} t",
+                    values[0],
+                    "0 s (the first pose is the run's start, t = 0)",
+                )
             require(
                 not times or values[0] > times[-1],
                 f"{where} t",
@@ -218,9 +254,24 @@ def load_pose_table(path: str, units: str = CSV_UNITS[0]) -> tuple[np.ndarray, n
             )
             times.append(values[0])
             poses.append(values[1:])
-    require(len(times) >= 3, f"{path} rows", len(times), ">= 3 poses (cubic spline)")
-    poses = np.array(poses)
-    return np.array(times), poses if units == "m/rad" else poses * SI_PER_UNIT
+    return times, poses
+
+
+def check_pose_table(config: "CommandConfig", duration: float) -> None:
+    """Refuse, before any run, a pose table that does not cover ``[0, duration]``: it
+    starts at t = 0 (:func:`load_pose_table`) and ends at or after ``duration``, unless
+    ``config.csv_hold_last_pose`` holds its last pose from its end on."""
+    if not config.csv_file:
+        return
+    times, _ = load_pose_table(config.csv_file, config.csv_units)
+    end = float(times[-1])
+    require(
+        config.csv_hold_last_pose or end >= duration - 1e-9,
+        f"{config.csv_file}: last t",
+        end,
+        f">= duration = {duration:g} s (the table must cover the run; or set "
+        "command.csv_hold_last_pose: true to hold its last pose from its end on)",
+    )
 
 
 def _envelope(t: np.ndarray, duration: float):

@@ -18,7 +18,12 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
-from stewart_drake.digital.commands import CommandConfig, check_command_in_workspace, trajectory
+from stewart_drake.digital.commands import (
+    CommandConfig,
+    check_command_in_workspace,
+    check_pose_table,
+    trajectory,
+)
 from stewart_drake.digital.estimator import EstimatorConfig
 from stewart_drake.digital.gains import ControllerConfig
 from stewart_drake.digital.supervisor import SupervisorConfig
@@ -149,6 +154,7 @@ class Scenario:
         if hasattr(self.controller, "validate"):
             self.controller.validate()
         self.command.validate()
+        check_pose_table(self.command, self.duration)  # it covers [0, duration]
         self.logging.validate()
         validate_faults(self.faults)
         for i, fault in enumerate(self.faults):
