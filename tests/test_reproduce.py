@@ -282,3 +282,33 @@ def test_report_of_failed_runs_is_built_and_lists_them(failed):
             status = "failed" if c in failed[e] else "completed"
             assert f"| {e} | {c} | {status} |" in text
     assert "None" not in text  # a missing number reads n/a, never Python's None
+
+
+def test_a_job_stopped_before_any_run_reports_every_run_as_not_run(tmp_path, monkeypatch, capsys):
+    """Stopped before its first run started (the runner raises at once, as a Ctrl-C in
+    the client does): the report lists every planned run with status not-run and
+    ``all_completed: false``, and the command exits nonzero (130)."""
+
+    def stopped_at_once(specs, runs_dir, jobs, on_run_done=None):
+        error = reproduce.Interrupted("stopped by a signal")
+        error.outcomes = []
+        raise error
+
+    monkeypatch.setattr(reproduce, "run_all", stopped_at_once)
+    out = tmp_path / "reproduce"
+    argv = ["reproduce", "--out", str(out), "--duration", "0.3", "--metrics-start", "0.1"]
+    assert cli.main([*argv, "--no-html"]) == cli.INTERRUPTED
+    assert "interrupted" in capsys.readouterr().err
+    data = json.loads((out / "report.json").read_text())
+    assert data["status"] == "interrupted" and data["all_completed"] is False
+    listed = {
+        f"{e}_{c}": entry["status"]
+        for e, runs in data["experiments"].items()
+        for c, entry in runs.items()
+    }
+    planned = reproduce.plan()
+    assert listed == {spec.key: "not-run" for spec in planned}
+    assert sorted(data["failed_runs"]) == sorted(f"{s.experiment}/{s.controller}" for s in planned)
+    assert f"0 of {len(planned)} runs were started" in data["interrupted"]
+    assert "NOT all runs completed" in (out / "report.md").read_text()
+    assert not (out / "runs").exists() or not any((out / "runs").iterdir())

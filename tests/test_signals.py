@@ -222,14 +222,18 @@ def test_reproduce_stopped_stops_its_workers_and_reports_only_its_runs(signum, t
         f"{e}_{c}": r for e, runs in report["experiments"].items() for c, r in runs.items()
     }
     saved = {p.name for p in (out / "runs").iterdir()}
-    # Under load (pytest -n) the signal can land once the last runs have started: then
-    # every run is reported, each as completed or interrupted (checked below).
-    assert 1 <= len(reported) <= len(plan())
+    # Every planned run is reported: completed, interrupted, or not-run (never started;
+    # under load, pytest -n, the signal can land once the last runs have started).
+    assert set(reported) == {spec.key for spec in plan()}
     assert saved <= set(reported)  # no run folder the report does not describe
+    assert report["all_completed"] is False
     statuses = {}
     for key, entry in reported.items():
         statuses[key] = entry["status"]
-        assert entry["status"] in ("completed", "interrupted"), (key, entry)
+        assert entry["status"] in ("completed", "interrupted", "not-run"), (key, entry)
+        if entry["status"] == "not-run":
+            assert key not in saved and "run_dir" not in entry
+            continue
         if key not in saved:  # stopped while its diagram was being built
             assert entry["status"] == "interrupted"
             continue

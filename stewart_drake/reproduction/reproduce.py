@@ -17,7 +17,8 @@ diverged run still leaves its logs and its status), which takes ``<out>``'s name
 report is written: ``<out>`` holds one job's runs and the report of exactly those runs.
 Stopped (Ctrl-C or SIGTERM), the job asks its runs to stop (each running one saves its run
 as ``interrupted``; those not started do not start), reports the runs it made, marked
-``interrupted``, closes its workers and keeps the results it replaces in
+``interrupted``, and those it never started as ``not-run`` (``all_completed`` false), closes
+its workers and keeps the results it replaces in
 ``<out>/previous/`` (see :mod:`stewart_drake.experiments.results`).
 """
 
@@ -39,13 +40,13 @@ from stewart_drake.experiments.batch import StopRequest, dask_client, run_tasks
 from stewart_drake.experiments.figure_files import check_figure_format
 from stewart_drake.experiments.metrics import tracking_error
 from stewart_drake.experiments.results import (
-    folder_lock,
+    locked_results_folder,
     publish,
     remove_leftovers,
     staging_folder,
     write_atomically,
 )
-from stewart_drake.experiments.runner import check_output_dir, run_scenario
+from stewart_drake.experiments.runner import run_scenario
 from stewart_drake.experiments.scenarios import Scenario, load_paper_scenario
 from stewart_drake.framework.errors import require
 from stewart_drake.framework.stopping import signals_deferred
@@ -429,8 +430,7 @@ def reproduce(
     fmt = check_figure_format(figure_format)
     specs = plan(duration, metrics_start, html_replay, overrides)
     scenarios = {spec.key: spec.scenario() for spec in specs}  # validate every run first
-    out_dir = check_output_dir(out_dir)
-    with folder_lock(out_dir):
+    with locked_results_folder(out_dir) as out_dir:  # checked under the lock
         staged = staging_folder(out_dir)
         try:
             return _reproduce_into(staged, out_dir, specs, scenarios, jobs, on_run_done, fmt)
@@ -450,7 +450,12 @@ def _reproduce_into(
     with signals_deferred(discard=stop is not None):  # the report and the move, whole
         wall = time.perf_counter() - start
         outcomes = {(r.spec.experiment, r.spec.controller): r for r in results}
-        data, drawn = _write_report(staged, outcomes, scenarios, jobs, wall, stop, fmt)
+        not_run = (
+            []
+            if stop is None
+            else [s for s in specs if s.key not in {r.spec.key for r in results}]
+        )
+        data, drawn = _write_report(staged, outcomes, scenarios, jobs, wall, stop, fmt, not_run)
         publish(staged, out_dir, interrupted=stop is not None)
     for r in results:  # where the runs are now
         if r.out_dir:
@@ -493,21 +498,32 @@ def _report_settings(outcomes: dict, scenarios: dict, jobs: int, wall: float) ->
     }
 
 
-def _summaries(outcomes: dict, out_dir: Path) -> dict:
+#: The status, in the report, of a planned run that a stopped job never started.
+NOT_RUN = "not-run"
+
+
+def _summaries(outcomes: dict, out_dir: Path, not_run=()) -> dict:
     """``{experiment: {controller: summary with status, message, run_dir}}`` in the
-    report's order (the paper's experiments, then the extensions; controllers as listed)."""
+    report's order (the paper's experiments, then the extensions; controllers as listed);
+    the planned runs ``not_run`` (RunSpecs a stopped job never started) are listed with
+    status :data:`NOT_RUN`, so that the report never counts them as completed."""
     summaries = {}
     order = EXPERIMENTS + tuple(e for e, _ in EXTENSION_RUNS)
+    outcomes = dict(outcomes)
+    for spec in not_run:
+        outcomes[(spec.experiment, spec.controller)] = RunOutcome(
+            spec, NOT_RUN, "not started: the job was stopped first", {}, {}
+        )
     for (e, c), outcome in sorted(
         outcomes.items(),
         key=lambda item: (order.index(item[0][0]), PAPER_CONTROLLERS.index(item[0][1])),
     ):
-        summaries.setdefault(e, {})[c] = dict(
-            outcome.summary,
-            status=outcome.status,
-            message=outcome.message,
-            run_dir=os.path.relpath(outcome.out_dir or out_dir / "runs" / f"{e}_{c}", out_dir),
-        )
+        entry = dict(outcome.summary, status=outcome.status, message=outcome.message)
+        if outcome.status != NOT_RUN:  # a run not started has no folder
+            entry["run_dir"] = os.path.relpath(
+                outcome.out_dir or out_dir / "runs" / f"{e}_{c}", out_dir
+            )
+        summaries.setdefault(e, {})[c] = entry
     return summaries
 
 
@@ -519,14 +535,16 @@ def _write_report(
     wall: float,
     stop: "Interrupted | None",
     fmt: str = "png",
+    not_run=(),
 ):
-    """Figures, report.json and report.md of the runs in ``outcomes`` (only those)."""
+    """Figures, report.json and report.md of the runs in ``outcomes`` (only those; the
+    planned runs ``not_run`` are listed as not run)."""
     drawn = draw_figures(outcomes, scenarios, out_dir, fmt)
     controller_configs = {
         kind: scenarios[f"four_axis_{kind}"].controller for kind in PAPER_CONTROLLERS
     }
     data = report.build(
-        _summaries(outcomes, out_dir),
+        _summaries(outcomes, out_dir, not_run),
         checks(outcomes, scenarios),
         controller_configs,
         _report_settings(outcomes, scenarios, jobs, wall),
@@ -540,7 +558,8 @@ def _write_report(
         planned = len(scenarios)
         data["interrupted"] = (
             f"the job was stopped ({stop}): {len(outcomes)} of {planned} "
-            "runs were started; this report describes only those"
+            f"runs were started; this report describes only those ({len(not_run)} listed "
+            f"as {NOT_RUN})"
         )
         text = f"**Interrupted**: {data['interrupted']}.\n\n" + text
     data["files"] = sorted(["report.json", "report.md"] + [p.name for p in drawn])
