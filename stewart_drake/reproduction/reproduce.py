@@ -450,11 +450,7 @@ def _reproduce_into(
     with signals_deferred(discard=stop is not None):  # the report and the move, whole
         wall = time.perf_counter() - start
         outcomes = {(r.spec.experiment, r.spec.controller): r for r in results}
-        not_run = (
-            []
-            if stop is None
-            else [s for s in specs if s.key not in {r.spec.key for r in results}]
-        )
+        not_run = _not_started(specs, results)  # none unless it was stopped
         data, drawn = _write_report(staged, outcomes, scenarios, jobs, wall, stop, fmt, not_run)
         publish(staged, out_dir, interrupted=stop is not None)
     for r in results:  # where the runs are now
@@ -483,6 +479,12 @@ def _reproduce_into(
             done,
         )
     return done
+
+
+def _not_started(specs, results) -> list:
+    """The planned runs (RunSpecs) that have no outcome: a stopped job never started them."""
+    made = {r.spec.key for r in results}
+    return [spec for spec in specs if spec.key not in made]
 
 
 def _report_settings(outcomes: dict, scenarios: dict, jobs: int, wall: float) -> dict:
