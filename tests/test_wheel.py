@@ -95,6 +95,10 @@ def installed(tmp_path_factory):
             "install",
             "--no-deps",
             "--no-index",
+            # into this venv even when the interpreter running the tests has the project
+            # installed (pip install ".[test]"): seen through the .pth, pip would call the
+            # wheel "already satisfied" and install nothing
+            "--ignore-installed",
             "-q",
             str(wheel),
         ],
@@ -132,8 +136,8 @@ def test_installed_command_runs_a_paper_scenario_outside_the_checkout(installed)
     module, library = where.stdout.split()
     assert module.startswith(str(venv)) and library.startswith(str(venv))
     exe = str(venv / "bin" / "stewart-drake")
-    # The command is `simulate four_axis --duration 0.5`; four_axis measures its
-    # errors from 1 s on, so a 0.5 s run moves the window in too (or it is a user error).
+    # `simulate four_axis --duration 0.5`: four_axis measures its errors from 1 s on, so a
+    # 0.5 s run moves the window in too (or it is a user error).
     _run(
         [
             exe,
