@@ -3,7 +3,7 @@ so a command added to the README is run by this file without a change to it) run
 folder of its own and ends as the README says: its exit code and the files it writes.
 
 Runs are shortened only through options the commands already take (``--duration 0.3``,
-``--samples 1``, ``--poses``), outputs stay in the test's folder (``--out``
+``--samples 1``, ``--poses``, ``--calibrate``), outputs stay in the test's folder (``--out``
 of ``diagram``, which otherwise writes into the checkout), a fixed Meshcat port becomes a
 free one; nothing else of a command is changed. The commands that are not run are listed
 in :data:`NOT_RUN`, each with the reason. ``my_scenario.yaml`` is the README's scenario
@@ -55,6 +55,9 @@ SHORTER = {
 #: Where the README's scenario injects a fault, a run must reach it: its frozen encoder
 #: starts at 2.0 s (a fault must start inside the run) and is caught at 2.016 s.
 SHORTER_WITH_FAULTS = {"--duration": "2.05", "--metrics-start": "0.5"}
+#: A calibration study calibrates each sample with fewer poses (its --calibrate option;
+#: 10 poses still determine the 48 parameters it identifies).
+SHORTER_FOR_FILE = {"diagrams/calibration.yaml": {"--calibrate": "10"}}
 #: A study whose samples the README picks by index keeps enough of them.
 KEEP = {"--write-sample": ("--samples",)}
 
@@ -131,7 +134,7 @@ KNOWN_TO_FAIL = {
 }
 AS_SHOWN = {FRICTIONLESS}
 #: Cheap commands (no simulation; export's run of 0.3 s once): the quick loop runs them.
-QUICK = {"validate", "diagram", "export", "trajectory"}
+QUICK = {"validate", "export", "trajectory"}
 #: Files a command reads that an earlier README command writes: that command first.
 NEEDS = {"results/four_axis_RNTC": "stewart-drake simulate"}
 
@@ -198,6 +201,9 @@ def shortened(command: Command) -> list[str]:
     words = command.words
     assert words[0] == PROGRAM, command
     options = dict(SHORTER.get(command.subcommand, {}))
+    for name, values in SHORTER_FOR_FILE.items():
+        if name in words:
+            options.update(values)
     if command.subcommand == "simulate" and "my_scenario.yaml" in words:
         if "faults:" in scenario_text_for(command):
             options.update(SHORTER_WITH_FAULTS)
