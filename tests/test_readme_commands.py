@@ -51,6 +51,14 @@ SHORTER = {
     "reproduce": {"--duration": "0.3", "--metrics-start": "0.1", "--jobs": "2"},
     "study": {"--samples": "1"},
     "calibrate": {"--poses": "8"},
+    "freqresp": {
+        "--axes": "z",
+        "--controllers": "RNTC",
+        "--period": "0.6",
+        "--realizations": "2",
+        "--lines": "10",
+        "--workers": "1",
+    },
 }
 #: Where the README's scenario injects a fault, a run must reach it: its frozen encoder
 #: starts at 2.0 s (a fault must start inside the run) and is caught at 2.016 s.
@@ -171,7 +179,13 @@ def readme_blocks() -> tuple[list[Command], list[tuple[str, int, str]]]:
         end = next(j for j in range(i + 1, len(lines)) if lines[j].startswith("```"))
         body = lines[i + 1 : end]
         if fence.group(1) in ("bash", "sh", "shell", "console"):
+            joined = []  # (line, text): a line ending in a backslash continues on the next
             for k, text in enumerate(body, start=i + 2):
+                if joined and joined[-1][1].endswith("\\"):
+                    joined[-1] = (joined[-1][0], joined[-1][1][:-1] + " " + text.strip())
+                else:
+                    joined.append((k, text.rstrip()))
+            for k, text in joined:
                 text = re.sub(r"\s+#\s.*$", "", text).strip()
                 if text and not text.startswith("#"):
                     commands += [Command(part.strip(), section, k) for part in text.split("&&")]
