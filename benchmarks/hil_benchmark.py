@@ -79,9 +79,17 @@ cd {folder}
 wait $RIG; wait $CONTROL
 """
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
-    done = subprocess.run(
-        ["unshare", "-rn", "bash", "-c", script], capture_output=True, text=True, env=env
+    # First-in-first-out scheduling where this user may (root or CAP_SYS_NICE), as a
+    # rig's computer would run the pair.
+    fifo = (
+        ["chrt", "-f", "20"]
+        if subprocess.run(["chrt", "-f", "20", "true"]).returncode == 0
+        else []
     )
+    done = subprocess.run(
+        [*fifo, "unshare", "-rn", "bash", "-c", script], capture_output=True, text=True, env=env
+    )
+    out_scheduling = "SCHED_FIFO 20" if fifo else "default"
     try:
         rig = json.loads((folder / "rig" / "summary.json").read_text())
         control = json.loads((folder / "control" / "summary.json").read_text())
@@ -91,6 +99,7 @@ wait $RIG; wait $CONTROL
         shutil.rmtree(folder, ignore_errors=True)
     timing = rig["hil"]
     out = {
+        "scheduling": out_scheduling,
         "rig_status": rig["status"],
         "rig_message": rig["message"],
         "controller_status": control["status"],

@@ -199,6 +199,14 @@ def private_network_available() -> bool:
     return done.returncode == 0
 
 
+def realtime_scheduling() -> list[str]:
+    """``chrt -f 20`` where this user may schedule processes first-in-first-out (root, or
+    CAP_SYS_NICE), as a rig's computer would run the pair; else nothing. The pair sleeps
+    in ``select`` between samples, so the other tests still get the cores."""
+    allowed = shutil.which("chrt") and subprocess.run(["chrt", "-f", "20", "true"]).returncode == 0
+    return ["chrt", "-f", "20"] if allowed else []
+
+
 def run_in_private_network(script: str, tmp_path: Path, timeout: float = 180) -> str:
     if not private_network_available():
         if os.environ.get("CI") == "true":
@@ -208,7 +216,7 @@ def run_in_private_network(script: str, tmp_path: Path, timeout: float = 180) ->
     path.write_text(f"set -u\n{NAMESPACE_SETUP}\ncd {tmp_path}\n{textwrap.dedent(script)}")
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
     done = subprocess.run(
-        ["unshare", "-rn", "bash", str(path)],
+        [*realtime_scheduling(), "unshare", "-rn", "bash", str(path)],
         capture_output=True,
         text=True,
         timeout=timeout,
