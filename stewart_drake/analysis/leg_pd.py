@@ -19,6 +19,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from stewart_drake.digital.commands import four_axis_command, trajectory
 from stewart_drake.framework.errors import require
 from stewart_drake.framework.sampled import SAMPLE_PERIOD
+from stewart_drake.hardware.integration import plan_integration
 from stewart_drake.hardware.plant import add_stewart_platform, default_simulator_config
 from stewart_drake.mechanism.geometry import PlatformGeometry
 from stewart_drake.mechanism.kinematics import fast_kinematics
@@ -136,7 +137,9 @@ def simulate_leg_pd(
     ``reference`` for ``duration`` s, starting at rest at ``reference(0)``. With ``balance``
     the start is the static balance there (bushings stretched by their load; the ball
     constraints' loops are rigid); the PD's feed-forward is the static-balance force unless
-    ``feedforward`` is given."""
+    ``feedforward`` is given. Without ``simulator_config`` the step is chosen from the
+    plant's modes, on the grid of the PD's samples and the logger
+    (:func:`.integration.plan_integration`)."""
     builder = DiagramBuilder()
     platform = add_stewart_platform(builder, geometry, config)
     q0 = np.asarray(reference(0.0)[0], dtype=float)
@@ -158,13 +161,19 @@ def simulate_leg_pd(
     }
     diagram = builder.Build()
     simulator = Simulator(diagram)
-    ApplySimulatorConfig(simulator_config or default_simulator_config(config), simulator)
     context = simulator.get_mutable_context()
     plant_context = platform.plant.GetMyMutableContextFromRoot(context)
     if balance:
         platform.static_balance(plant_context, q0)
     else:
         platform.set_task_state(plant_context, q0)
+    if simulator_config is None:
+        default = default_simulator_config(config)
+        plan = plan_integration(
+            platform, context, default, automatic=True, event_periods=(pd.period, log_period)
+        )
+        simulator_config = plan.simulator_config(default)
+    ApplySimulatorConfig(simulator_config, simulator)
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(duration)

@@ -75,3 +75,35 @@ def summarize(logs: dict, trajectory, geometry, metrics_start: float) -> dict:
         "max_force_n": float(np.max(np.abs(logs["force"][window]))),
         "fk_failures": int(np.sum(logs["fk_status"][window, 0] < 0.5)),
     }
+
+
+#: A plate slower than this (m/s, deg/s) at the end of a run is at rest.
+AT_REST_SPEED = 2e-3
+AT_REST_RATE_DEG = 0.2
+
+
+def final_state(logs: dict) -> dict:
+    """Where the plate ended (the last logged row of the truth): pose (mm, deg), speed
+    (mm/s), body rates (deg/s), the legs' lengths (mm), and whether it is at rest (slower
+    than :data:`AT_REST_SPEED` and :data:`AT_REST_RATE_DEG`). Non-finite values become
+    None (JSON has no NaN)."""
+    if not len(logs.get("time", ())):
+        return {}
+    pose, velocity = logs["pose"][-1], logs["velocity"][-1]
+    speed = float(np.linalg.norm(velocity[:3]))
+    rate = float(np.degrees(np.max(np.abs(velocity[3:]))))
+    finite = bool(np.isfinite(pose).all() and np.isfinite(velocity).all())
+
+    def clean(values):
+        return [float(v) if np.isfinite(v) else None for v in values]
+
+    lengths = logs["leg_lengths"][-1] * 1e3
+    return {
+        "time_s": float(logs["time"][-1]),
+        "pose": clean(pose * TO_REPORT_UNITS),
+        "speed_mm_s": speed * 1e3 if finite else None,
+        "rate_deg_s": rate if finite else None,
+        "leg_lengths_mm": clean(lengths),
+        "finite": finite,
+        "at_rest": finite and speed < AT_REST_SPEED and rate < AT_REST_RATE_DEG,
+    }

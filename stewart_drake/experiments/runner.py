@@ -10,6 +10,7 @@ run (Ctrl-C or SIGTERM) keeps the results it replaces in ``<out>/previous/`` (se
 """
 
 import contextlib
+import dataclasses
 import json
 import math
 import shutil
@@ -22,7 +23,8 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from stewart_drake.experiments.closed_loop import ClosedLoop, build_closed_loop
-from stewart_drake.experiments.metrics import summarize
+from stewart_drake.experiments.metrics import final_state, summarize
+from stewart_drake.experiments.numerics import NonFiniteMonitor, plan_loop
 from stewart_drake.experiments.results import (
     check_results_folder,
     folder_lock,
@@ -148,18 +150,36 @@ def run_scenario(
         return _run(scenario, out_dir, meshcat, progress, html_replay, controller)
 
 
+def _build(scenario, meshcat, controller):
+    """The loop, its simulator and the integration plan (docs/integration.md): the loop is
+    built again on the step the plan chose when that is not the scenario's."""
+    loop = build_closed_loop(scenario, meshcat=meshcat, controller=controller)
+    simulator = Simulator(loop.diagram)
+    context = simulator.get_mutable_context()
+    loop.initialize(context)
+    plan = plan_loop(loop, context)  # ConfigurationError: refused before the run starts
+    chosen = plan.simulator_config(scenario.simulator)
+    if chosen is not scenario.simulator:
+        if chosen.max_step_size != scenario.simulator.max_step_size:
+            scenario = dataclasses.replace(scenario, simulator=chosen)
+            loop = build_closed_loop(scenario, meshcat=meshcat, controller=controller)
+            simulator = Simulator(loop.diagram)
+            context = simulator.get_mutable_context()
+            loop.initialize(context)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    return scenario, loop, simulator, context, plan
+
+
 def _run(scenario, out_dir, meshcat, progress, html_replay, controller) -> RunResult:
     live = meshcat is not None
     if html_replay and not live:
         scenario.validate()  # a bad scenario starts no server
         meshcat = start_meshcat(verbose=False)
-    loop = build_closed_loop(scenario, meshcat=meshcat, controller=controller)
-    simulator = Simulator(loop.diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
-    context = simulator.get_mutable_context()
-    loop.initialize(context)
+    scenario, loop, simulator, context, plan = _build(scenario, meshcat, controller)
     tripped = []
     monitor = _divergence_monitor(loop, tripped)
+    non_finite = NonFiniteMonitor(loop, tripped)
+    non_finite.attach(simulator)
     if html_replay:
         start_recording(loop.visualizer, live=live)
     status, message = "completed", ""
@@ -191,6 +211,9 @@ def _run(scenario, out_dir, meshcat, progress, html_replay, controller) -> RunRe
             logs, loop.trajectory, scenario.geometry, scenario.logging.metrics_start
         )
         status, message = supervisor_verdict(summary, logs, scenario, status, message)
+        summary.update(integration=plan.as_dict(), final=final_state(logs))
+        if non_finite.report is not None:
+            summary["non_finite"] = non_finite.report
         summary.update(
             status=status,
             message=message,

@@ -25,11 +25,15 @@ from pydrake.geometry import (
 )
 from pydrake.systems.framework import DiagramBuilder
 
+from stewart_drake.framework.sampled import SAMPLE_PERIOD
 from stewart_drake.hardware.plant import add_stewart_platform
 
-#: Frames per second of the visualizer, hence of a replay's animation. 30 frames/s keeps a
-#: 5 s run's HTML near 2.6 MB and still moves smoothly at the paper's 0.5-1 Hz commands.
-REPLAY_FPS = 30.0
+#: Frames per second of the visualizer, hence of a replay's animation: one frame every 11
+#: samples of 3 ms (33 ms, 30.3 frames/s), so that the visualizer's publish events fall on
+#: the 3 ms grid and therefore on the integrator's (docs/integration.md: an event between
+#: two steps cuts them short). About 30 frames/s keeps a 5 s run's HTML near 2.6 MB and
+#: still moves smoothly at the paper's 0.5-1 Hz commands.
+REPLAY_FPS = 1.0 / (11 * SAMPLE_PERIOD)
 
 #: Default camera (m, Drake's z-up world): front-right of the platform and above it,
 #: looking at the middle of the legs. The platform is about 0.5 m tall, 0.56 m across.
