@@ -17,8 +17,8 @@ from stewart_drake.experiments.scenarios import load_paper_scenario, paper_scena
 from stewart_drake.hardware.faults import ENCODER_KINDS
 
 START, DURATION = 0.5, 2.0
-#: With forces off the plate drops and tips onto its stops: it settles more slowly (a leg
-#: whose breakaway, 38 N, is below its share of the weight creeps down at ~40 mm/s).
+#: With forces off the brakes hold the plate where it was (hardware/brakes.py); the run
+#: goes on long enough for a residual detector's slow trip (0.5 s after the onset).
 FORCES_OFF_DURATION = 5.5
 FORCE_KINDS = ("force_cut", "force_scale", "delay")
 #: A quicker stop than the defaults (the same stages), so that a 2 s run ends on the stops.
@@ -49,28 +49,6 @@ def fault_case_params():
     for case in CASES:
         for controller in ("RNTC", "PIDFFC"):
             marks = () if (case.kind, controller) in quick else (pytest.mark.slow,)
-            if (case.kind, controller) == ("force_cut", "PIDFFC"):
-                # Found at the merge with the 5e7 N/m legs and the 0.3 ms step: after the
-                # forces are cut the plate still slides at 54 mm/s at 5.5 s (it tips and
-                # creeps under friction): detected and reacted to, but not yet at rest.
-                marks += (
-                    pytest.mark.xfail(
-                        reason="forces off: the plate has not come to rest within 5.5 s (54 mm/s)",
-                        strict=False,
-                    ),
-                )
-            if (case.kind, controller) == ("delay", "RNTC"):
-                # Found when the stages stopped committing a sample at t = 0 (commit b5aa225)
-                # (the fault now starts on its own sample, one later): the residual detector
-                # trips 24 ms later (184 ms after the onset, 160 before), the forces go off
-                # with the plate in another posture, and at 5.5 s it still tips on its
-                # stops at 44 mm/s, 7 deg/s (before: at rest). The same creep as above.
-                marks += (
-                    pytest.mark.xfail(
-                        reason="forces off: the plate has not come to rest within 5.5 s (44 mm/s)",
-                        strict=False,
-                    ),
-                )
             yield pytest.param(case, controller, marks=marks, id=f"{case.kind}-{controller}")
 
 
@@ -118,11 +96,34 @@ def test_frozen_and_lost_encoders_end_in_a_controlled_stop_within_5_mm(kind, con
     assert row["nan_logs"] == []
 
 
-@pytest.mark.parametrize("controller", ["RNTC", pytest.param("PIDFFC", marks=pytest.mark.slow)])
-def test_forces_off_reaction_drops_the_plate_onto_the_stops(controller):
-    row = run_case(Case("frozen"), controller, START, 3.0, reaction="forces_off")
+@pytest.mark.parametrize(
+    "controller, friction",
+    [
+        ("RNTC", True),
+        ("RNTC", False),
+        pytest.param("PIDFFC", True, marks=pytest.mark.slow),
+        pytest.param("NCFFC", False, marks=pytest.mark.slow),
+    ],
+)
+def test_forces_off_leaves_the_plate_held_by_its_brakes(controller, friction, tmp_path):
+    """Forces off (a frozen encoder, reaction forces_off), friction on and off: the brakes
+    hold the plate within a millimetre of where it was (without them, a frictionless
+    plant collapses sideways until its state is no longer finite); the summary states
+    the final pose and speed."""
+    row = run_case(
+        Case("frozen"),
+        controller,
+        START,
+        1.5,
+        out_dir=tmp_path / "run",
+        overrides=[f"plant.friction.enabled={str(friction).lower()}"],
+        reaction="forces_off",
+    )
     assert row["detected"] and row["reaction"] == "forces_off" and row["final_state"] == "off"
     check_final_rest(row)
+    final = json.loads((tmp_path / "run" / "summary.json").read_text())["final"]
+    assert final["finite"] and final["at_rest"] and final["speed_mm_s"] < 0.1
+    assert np.all(np.isfinite(final["pose"]))
 
 
 def false_alarm_params():

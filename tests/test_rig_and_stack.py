@@ -55,7 +55,7 @@ def test_the_rig_alone_has_its_named_ports_and_holds_the_plate_on_the_balancing_
     scenario = home_scenario()
     q0 = scenario.geometry.home_pose
     rig = build_rig(scenario, initial_pose=q0)
-    assert ports(rig.diagram, "input") == {"force_command": 6}
+    assert ports(rig.diagram, "input") == {"force_command": 6, "brake_command": 1}
     outputs = ports(rig.diagram, "output")
     assert outputs["measured_lengths"] == 6 and outputs["angular_velocity"] == 3
     assert "query_object" in outputs
@@ -69,6 +69,8 @@ def test_the_rig_alone_has_its_named_ports_and_holds_the_plate_on_the_balancing_
     builder.AddSystem(rig.diagram)
     source = builder.AddSystem(ConstantVectorSource(force))
     builder.Connect(source.get_output_port(), rig.diagram.GetInputPort("force_command"))
+    released = builder.AddSystem(ConstantVectorSource([0.0]))  # the brakes: released
+    builder.Connect(released.get_output_port(), rig.diagram.GetInputPort("brake_command"))
     diagram = builder.Build()
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
@@ -104,6 +106,7 @@ def test_the_stack_alone_commands_the_plates_weight_at_home():
     assert ports(stack.diagram, "input") == {"measured_lengths": 6}
     outputs = ports(stack.diagram, "output")
     assert outputs["force_command"] == 6 and outputs["supervisor_status"] == 4
+    assert outputs["brake_command"] == 1
     names = {s.get_name() for s in stack.diagram.GetSystems()}
     assert not names & {"plant", "scene_graph", "truth", "length_sensor"}
 
@@ -207,9 +210,8 @@ def test_the_closed_loop_is_the_rig_and_the_stack_wired_port_to_port(faults):
     builder = DiagramBuilder()
     builder.AddSystem(rig.diagram)
     builder.AddSystem(stack.diagram)
-    builder.Connect(
-        stack.diagram.GetOutputPort("force_command"), rig.diagram.GetInputPort("force_command")
-    )
+    for port in ("force_command", "brake_command"):
+        builder.Connect(stack.diagram.GetOutputPort(port), rig.diagram.GetInputPort(port))
     builder.Connect(
         rig.diagram.GetOutputPort("measured_lengths"),
         stack.diagram.GetInputPort("measured_lengths"),

@@ -68,11 +68,18 @@ VARIANTS = (
 
 
 def case_scenario(
-    case: Case, controller: str, start: float = 0.5, duration: float = 3.5, **supervisor
+    case: Case,
+    controller: str,
+    start: float = 0.5,
+    duration: float = 3.5,
+    overrides=(),
+    **supervisor,
 ):
-    """The four-axis scenario with ``case`` injected at ``start``; ``supervisor``: fields
-    of the supervisor section to override (e.g. ``reaction="forces_off"``)."""
-    scenario = load_paper_scenario("four_axis")
+    """The four-axis scenario with ``case`` injected at ``start``; ``overrides``:
+    ``KEY=VALUE`` strings as ``--set`` takes them (e.g. ``plant.friction.enabled=false``);
+    ``supervisor``: fields of the supervisor section to override (e.g.
+    ``reaction="forces_off"``)."""
+    scenario = load_paper_scenario("four_axis", overrides=overrides)
     scenario.name = f"fault_{case.kind}"
     scenario.duration = duration
     scenario.logging.metrics_start = min(start, duration / 2)
@@ -149,9 +156,10 @@ def run_case(
     start: float = 0.5,
     duration: float = 3.5,
     out_dir=None,
+    overrides=(),
     **supervisor,
 ) -> dict:
-    scenario = case_scenario(case, controller, start, duration, **supervisor)
+    scenario = case_scenario(case, controller, start, duration, overrides, **supervisor)
     result = run_scenario(scenario, out_dir)
     row = measure(result, start)
     row.update(case=case.label, controller=controller, wall_time_s=result.wall_time)

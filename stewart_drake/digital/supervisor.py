@@ -44,8 +44,9 @@ forces would pass through the same broken amplifier):
 * ``forces_off``: every force zero from the detection on (OFF).
 
 Outputs ``force`` (6, N), ``force_residual`` (6, N, the averaged residual of
-:meth:`Supervisor.force_residual`) and ``status`` (4): ``[state, fault code, leg (-1: none
-or not one leg), fault time (s, -1: none)]`` with the state and code numbering of
+:meth:`Supervisor.force_residual`), ``brake`` (1: the cylinders' holding brakes engaged,
+while it sends no force: forces off, or stopped) and ``status`` (4): ``[state, fault code,
+leg (-1: none or not one leg), fault time (s, -1: none)]`` with the state and code numbering of
 :data:`STATES` and :data:`FAULTS` (code 0: no fault). Thresholds not set in the scenario
 are derived from the geometry, the cylinders and the encoders in :func:`supervisor_limits`
 (one source of truth; docs/supervisor.md gives the numbers).
@@ -590,6 +591,10 @@ class Supervisor(SampledSystem):
         y[SUPERVISOR_OUTPUTS.slice("force")] = force
         y[SUPERVISOR_OUTPUTS.slice("status")] = (x[_MODE], x[_CODE], x[_LEG], x[_TFAULT])
         y[SUPERVISOR_OUTPUTS.slice("force_residual")] = x[_SLICES["residual"]]
+        # no force sent: the brakes hold the platform (hardware/brakes.py)
+        y[SUPERVISOR_OUTPUTS.slice("brake")] = float(
+            self.config.enabled and x[_MODE] in (STOPPED, OFF)
+        )
         return x, y
 
 

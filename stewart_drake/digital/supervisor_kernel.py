@@ -96,9 +96,10 @@ SUPERVISOR_PARAMETERS = Layout(
     ("a", (6, 3)),
     ("b", (6, 3)),
 )
-#: The outputs: the force sent (N), ``status`` = [state, fault code, leg, fault time] and
-#: the averaged force residual (N).
-SUPERVISOR_OUTPUTS = Layout(("force", 6), ("status", 4), ("force_residual", 6))
+#: The outputs: the force sent (N), ``status`` = [state, fault code, leg, fault time], the
+#: averaged force residual (N) and the command of the cylinders' holding brakes (1: engaged,
+#: while no force is sent).
+SUPERVISOR_OUTPUTS = Layout(("force", 6), ("status", 4), ("force_residual", 6), ("brake", 1))
 _S = SUPERVISOR_STATE.start
 _P, _PE = SUPERVISOR_PARAMETERS.start, SUPERVISOR_PARAMETERS.stop
 _Y = SUPERVISOR_OUTPUTS.start
@@ -291,4 +292,5 @@ def supervisor_normal_step(
         out[_Y.force_residual + i] = xn[res + i]
     for i in range(4):
         out[_Y.status + i] = xn[status + i]
+    out[_Y.brake] = 0.0
     return 0

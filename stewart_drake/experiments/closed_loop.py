@@ -5,6 +5,7 @@ rig (:mod:`.rig`: plant, drives, encoders, gyro, fault stages) and the controlle
 visualizer::
 
     controller_stack.force_command -> rig.force_command
+    controller_stack.brake_command -> rig.brake_command   (when the plant has brakes)
     rig.measured_lengths           -> controller_stack.measured_lengths
 
 This is the one place that joins the simulated rig (:mod:`stewart_drake.hardware`) and the
@@ -137,6 +138,11 @@ def build_closed_loop(scenario: Scenario, *, meshcat=None, controller=None) -> C
         rig.diagram.GetOutputPort(rig_ports.MEASURED_LENGTHS),
         stack.diagram.GetInputPort(stack_ports.MEASURED_LENGTHS),
     )
+    if rig.diagram.HasInputPort(rig_ports.BRAKE_COMMAND):  # plant.brakes.enabled
+        builder.Connect(
+            stack.diagram.GetOutputPort(stack_ports.BRAKE_COMMAND),
+            rig.diagram.GetInputPort(rig_ports.BRAKE_COMMAND),
+        )
     # One logger for everything (a Multiplexer in front): every extra logger would cost
     # the simulator per integrator step, not per sample. The rig's signals first: without
     # drives or force faults the applied force is the stack's command itself.

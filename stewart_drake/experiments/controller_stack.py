@@ -11,6 +11,8 @@ port                   what
                        with ``external_reference=True`` (e.g. a person's pose, filtered);
                        otherwise the scenario's command inside the stack makes it
 ``force_command``      output, 6, N: the supervisor's force (the controller's, or the stop's)
+``brake_command``      output, 1: the supervisor's command of the cylinders' holding brakes
+                       (1 while it sends no force: forces off, or stopped)
 ``supervisor_status``  output, 4: ``[state, fault code, leg, time]`` (docs/supervisor.md)
 ``<stage>.<port>``     outputs for logging: see :attr:`ControllerStack.log_sources`
 =====================  ======================================================================
@@ -41,6 +43,7 @@ from stewart_drake.framework.sampled import SAMPLE_PERIOD
 MEASURED_LENGTHS = "measured_lengths"
 REFERENCE = "reference"
 FORCE_COMMAND = "force_command"
+BRAKE_COMMAND = "brake_command"
 SUPERVISOR_STATUS = "supervisor_status"
 REFERENCE_SIZE = 18
 
@@ -144,6 +147,7 @@ def build_controller_stack(
     for port in ("force", "saturated"):
         router.connect(controller, port, supervisor.GetInputPort(port))
     router.export(supervisor, "force", FORCE_COMMAND)
+    router.export(supervisor, "brake", BRAKE_COMMAND)
     router.export(supervisor, "status", SUPERVISOR_STATUS)
     router.build()
     parts = dict(

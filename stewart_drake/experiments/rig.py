@@ -10,6 +10,9 @@ cylinder-length encoders, the rate gyro and the fault stages the scenario inject
 port                   what
 =====================  ======================================================================
 ``force_command``      input, 6, N: the cylinder forces the controller commands
+``brake_command``      input, 1: the cylinders' holding brakes, 0 released, 1 engaged
+                       (:mod:`stewart_drake.hardware.brakes`; absent when
+                       ``plant.brakes.enabled`` is false)
 ``measured_lengths``   output, 6, m: the encoders as the controller reads them (faults in)
 ``angular_velocity``   output, 3, rad/s: the rate gyro
 ``query_object``       output: SceneGraph's query object, for a ``MeshcatVisualizer``
@@ -39,6 +42,7 @@ from stewart_drake.mechanism.kinematics import inverse_kinematics
 
 #: The rig's ports a controller uses (the rest are for logging).
 FORCE_COMMAND = "force_command"
+BRAKE_COMMAND = "brake_command"
 MEASURED_LENGTHS = "measured_lengths"
 ANGULAR_VELOCITY = "angular_velocity"
 QUERY_OBJECT = "query_object"
@@ -92,7 +96,11 @@ def build_rig(scenario: Scenario, *, initial_pose, live: bool = False) -> Rig:
     offset = scenario.plant.sample_offset
     builder = DiagramBuilder()
     router = OutputRouter(builder)
-    platform = add_stewart_platform(builder, scenario.plant_geometry, scenario.plant)
+    platform = add_stewart_platform(
+        builder, scenario.plant_geometry, scenario.plant, brake_input=True
+    )
+    if platform.brake_input is not None:
+        builder.ExportInput(platform.brake_input, BRAKE_COMMAND)
     sensor = builder.AddNamedSystem(
         "length_sensor",
         LengthSensor(

@@ -4,7 +4,8 @@ A force law of :mod:`stewart_drake.mechanism.force_laws`, written once over a ma
 namespace (``NUMPY`` for arrays, :data:`SYMBOLIC` here for Drake expressions), becomes a
 ``SymbolicVectorSystem`` (a C++ LeafSystem: no Python in the plant's derivative
 evaluations) behind a ``MatrixGain`` that gathers the legs' ``[l, ldot]`` from the plant
-state; the law's output is the whole generalized force vector (the six axial forces at the
+state (and, for a law with inputs, appends them: input port ``law_inputs``, e.g. the brake
+command); the law's output is the whole generalized force vector (the six axial forces at the
 legs' velocity indices, zero elsewhere: a scattering gain after it would cost a system and
 a port evaluation per derivative, 6 % of the plant alone's time). The result is a
 small Diagram with named ports ``plant_state`` (in) and ``generalized_force`` (out).
@@ -15,13 +16,20 @@ from types import SimpleNamespace
 import numpy as np
 import pydrake.symbolic as sym
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, SymbolicVectorSystem
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    MatrixGain,
+    Multiplexer,
+    SymbolicVectorSystem,
+)
 
 from stewart_drake.mechanism.force_laws import LegForceLaw
 from stewart_drake.mechanism.friction import FrictionConfig, LuGreFriction
 
 #: The law's elementwise operations on pydrake.symbolic expressions (the same names as
 #: :data:`stewart_drake.mechanism.force_laws.NUMPY`).
+#: The input port of a force element whose law has inputs.
+LAW_INPUTS = "law_inputs"
 SYMBOLIC = SimpleNamespace(exp=sym.exp, maximum=sym.max, minimum=sym.min, where=sym.if_then_else)
 
 
@@ -45,14 +53,18 @@ def build_leg_force_element(
     v_index = np.asarray(leg_velocity_indices, dtype=int)
     n_legs = len(v_index)
     nx = num_positions + num_velocities
-    gather = np.zeros((2 * n_legs, nx))
+    extra = law.num_inputs
+    gather = np.zeros((2 * n_legs + extra, nx + extra))
     if leg_position_indices is not None:  # else the law sees l = length_offset
         gather[np.arange(n_legs), np.asarray(leg_position_indices, dtype=int)] = 1.0
     gather[n_legs + np.arange(n_legs), num_positions + v_index] = 1.0
+    gather[2 * n_legs + np.arange(extra), nx + np.arange(extra)] = 1.0
 
     builder = DiagramBuilder()
     select = builder.AddNamedSystem("gather_legs", MatrixGain(gather))
-    u = sym.MakeVectorContinuousVariable(2 * n_legs, "u")
+    u = sym.MakeVectorContinuousVariable(2 * n_legs + extra, "u")
+    if extra:
+        law.bind_inputs([u[2 * n_legs + k] for k in range(extra)])
     ns = law.num_states
     z = sym.MakeVectorContinuousVariable(ns * n_legs, "z") if ns else np.array([])
     lengths = [u[i] + length_offset for i in range(n_legs)]
@@ -83,7 +95,13 @@ def build_leg_force_element(
             state=z, input=u, dynamics=rates, output=forces, time_period=float(time_period)
         ),
     )
-    builder.ExportInput(select.get_input_port(), "plant_state")
+    if extra:
+        inputs = builder.AddNamedSystem("law_inputs", Multiplexer([nx, extra]))
+        builder.ExportInput(inputs.get_input_port(0), "plant_state")
+        builder.ExportInput(inputs.get_input_port(1), LAW_INPUTS)
+        builder.Connect(inputs.get_output_port(), select.get_input_port())
+    else:
+        builder.ExportInput(select.get_input_port(), "plant_state")
     builder.Connect(select.get_output_port(), core.get_input_port())
     builder.ExportOutput(core.get_output_port(), "generalized_force")
     diagram = builder.Build()

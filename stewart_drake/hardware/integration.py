@@ -128,7 +128,10 @@ def step_limit(scheme: str, mode: Mode) -> float:
 # ------------------------------------------------------------------------------------------
 LINEARIZED = "the plant linearized where the run starts (closures, legs, plate)"
 ROD_ON_STOP = "a rod against its end stop (plant.end_stops)"
-BRISTLES_SLIDING = "the friction's bristles while sliding (plant.friction.max_relaxation_rate)"
+ROD_BRAKED = "a rod held by its brake (plant.brakes)"
+BRISTLES_SLIDING = (
+    "bristles while sliding (plant.friction.max_relaxation_rate, plant.brakes.release_rate)"
+)
 
 
 def linearized_modes(platform, root_context) -> list[Mode]:
@@ -178,18 +181,27 @@ def linearized_modes(platform, root_context) -> list[Mode]:
 
 def contact_modes(platform) -> list[Mode]:
     """What the linearization at rest inside the stroke does not see: a rod (and its
-    reflected rotor) pressed against its end stop, in parallel with the leg's axial
-    closure and viscous friction, and the bristles' relaxation rate while sliding."""
+    reflected rotor) pressed against its end stop or held by its engaged brake, in
+    parallel with the leg's axial closure and viscous friction, and the bristles'
+    relaxation rates (friction, brakes) while sliding."""
     config, geometry = platform.config, platform.geometry
     modes = []
     m = axial_mass(geometry)
+    viscous = float(np.max(config.friction.viscous_array))
+    closure = (
+        (config.bushing_stiffness, config.bushing_damping)
+        if config.closure == "bushing"
+        else (0.0, 0.0)
+    )
+    laws = []
     if config.end_stops.enabled:
-        k = config.end_stops.stiffness
-        c = config.end_stops.damping + float(np.max(config.friction.viscous_array))
-        if config.closure == "bushing":
-            k, c = k + config.bushing_stiffness, c + config.bushing_damping
-        for lam in np.roots([m, c, k]):
-            modes.append(Mode(complex(lam), ROD_ON_STOP))
+        laws.append((config.end_stops.stiffness, config.end_stops.damping, ROD_ON_STOP))
+    if platform.brake_input is not None:
+        laws.append((config.brakes.stiffness, config.brakes.damping, ROD_BRAKED))
+        modes.append(Mode(complex(-config.brakes.release_rate), BRISTLES_SLIDING))
+    for k, c, source in laws:
+        for lam in np.roots([m, c + viscous + closure[1], k + closure[0]]):
+            modes.append(Mode(complex(lam), source))
     friction = config.friction
     if friction.enabled and np.any(friction.coulomb_array > 0):
         modes.append(Mode(complex(-friction.max_relaxation_rate), BRISTLES_SLIDING))

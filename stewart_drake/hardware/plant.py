@@ -38,8 +38,13 @@ from stewart_drake.framework.errors import (
     require_vector,
 )
 from stewart_drake.framework.sampled import SAMPLE_PERIOD
+from stewart_drake.hardware.brakes import BrakeConfig, HoldingBrakeLaw
 from stewart_drake.hardware.end_stops import EndStopConfig, EndStopLaw
-from stewart_drake.hardware.force_elements import build_leg_force_element, build_zero_force_element
+from stewart_drake.hardware.force_elements import (
+    LAW_INPUTS,
+    build_leg_force_element,
+    build_zero_force_element,
+)
 from stewart_drake.hardware.model import (
     CLOSURES,
     MODEL_NAME,
@@ -81,6 +86,8 @@ class PlantConfig(SelfChecking):
     payload_inertia_scale: float = 1.0  # times the solid cylinder's rotational inertia
     friction: FrictionConfig = field(default_factory=FrictionConfig)
     end_stops: EndStopConfig = field(default_factory=EndStopConfig)
+    # The cylinders' holding brakes, engaged by the rig's brake_command (hardware/brakes.py).
+    brakes: BrakeConfig = field(default_factory=BrakeConfig)
     # Plant-only deviations from scenario.geometry (see plant_errors.plant_geometry).
     calibration: CalibrationErrors = field(default_factory=CalibrationErrors)
     model_errors: ModelErrors = field(default_factory=ModelErrors)
@@ -127,6 +134,7 @@ class PlantConfig(SelfChecking):
         )
         self.friction.validate(f"{prefix}.friction")
         self.end_stops.validate(f"{prefix}.end_stops")
+        self.brakes.validate(f"{prefix}.brakes")
         self.calibration.validate(f"{prefix}.calibration")
         self.model_errors.validate(f"{prefix}.model_errors")
 
@@ -205,7 +213,7 @@ class StewartPlatform:
     plant: object
     scene_graph: object
     truth: PlatformTruth = None
-    cylinder_forces: object = None  # friction + end stops, see cylinder_force_element
+    cylinder_forces: object = None  # friction + end stops (+ brakes), cylinder_force_element
     universal_joints: list = field(default_factory=list)
     prismatic_joints: list = field(default_factory=list)
     model_source: str = ""
@@ -240,6 +248,13 @@ class StewartPlatform:
     def force_input(self):
         """Cylinder forces (6, N) along each leg, base to plate positive."""
         return self.plant.get_actuation_input_port()
+
+    @property
+    def brake_input(self):
+        """The brakes' command (1: 0 released, 1 engaged), or None for a platform built
+        without it (``add_stewart_platform(..., brake_input=False)``, or brakes disabled)."""
+        element = self.cylinder_forces
+        return element.GetInputPort(LAW_INPUTS) if element.HasInputPort(LAW_INPUTS) else None
 
     # -- state ------------------------------------------------------------------------
     def check_pose(self, q, field_name="initial pose"):
@@ -369,11 +384,18 @@ def _model_text(geometry: PlatformGeometry, config: PlantConfig) -> tuple[str, s
 
 
 def add_stewart_platform(
-    builder: DiagramBuilder, geometry: PlatformGeometry = None, config: PlantConfig = None
+    builder: DiagramBuilder,
+    geometry: PlatformGeometry = None,
+    config: PlantConfig = None,
+    *,
+    brake_input: bool = False,
 ) -> StewartPlatform:
     """Add the plant, SceneGraph, friction, end stops and truth systems to ``builder``.
 
-    The plant's actuation input (``platform.force_input``) is left for the controller.
+    The plant's actuation input (``platform.force_input``) is left for the controller;
+    with ``brake_input`` (and ``config.brakes.enabled``) the holding brakes too, and their
+    command (``platform.brake_input``) is left to connect. Without, the brakes are not
+    modelled (a plant with nothing to engage them: always released).
     """
     geometry = PlatformGeometry() if geometry is None else geometry
     config = PlantConfig() if config is None else config
@@ -416,7 +438,9 @@ def add_stewart_platform(
     _check_model_against_geometry(platform)
     platform.truth = builder.AddNamedSystem("truth", PlatformTruth(platform))
     builder.Connect(plant.get_state_output_port(), platform.truth.get_input_port(0))
-    platform.cylinder_forces = builder.AddSystem(cylinder_force_element(platform))
+    platform.cylinder_forces = builder.AddSystem(
+        cylinder_force_element(platform, brakes=brake_input and config.brakes.enabled)
+    )
     builder.Connect(plant.get_state_output_port(), platform.cylinder_forces.get_input_port(0))
     builder.Connect(
         platform.cylinder_forces.get_output_port(0),
@@ -425,15 +449,18 @@ def add_stewart_platform(
     return platform
 
 
-def cylinder_force_element(platform):
-    """Friction (LuGre) and end stops of the six cylinders in ONE C++ force element, so
-    the plant's derivative evaluations run no Python (see :mod:`.force_elements`)."""
+def cylinder_force_element(platform, brakes: bool = False):
+    """Friction (LuGre), end stops and (with ``brakes``) the holding brakes of the six
+    cylinders in ONE C++ force element, so the plant's derivative evaluations run no
+    Python (see :mod:`.force_elements`)."""
     config, g = platform.config, platform.geometry
     laws = []
     if config.friction.enabled and np.any(config.friction.coulomb_array > 0):
         laws.append(LuGreFriction(config.friction))
     if config.end_stops.enabled:
         laws.append(EndStopLaw(config.end_stops, g.stroke))
+    if brakes:
+        laws.append(HoldingBrakeLaw(config.brakes))
     nq, nv = platform.plant.num_positions(), platform.plant.num_velocities()
     if not laws:
         return build_zero_force_element("cylinder_forces", nq, nv)

@@ -20,10 +20,16 @@ class LegForceLaw:
 
     ``num_states`` continuous states per leg (0 for a memoryless law);
     ``rates(i, z, l, v, m)`` -> list of state rates of leg i; ``force(i, z, l, v, m)`` ->
-    axial force on rod i (N, positive extends). ``l`` is the cylinder length.
+    axial force on rod i (N, positive extends). ``l`` is the cylinder length. A law with
+    ``num_inputs`` > 0 reads that many signals shared by the legs (e.g. a brake command),
+    given to it by :meth:`bind_inputs` before it is evaluated.
     """
 
     num_states = 0
+    num_inputs = 0
+
+    def bind_inputs(self, inputs) -> None:
+        """The law's inputs (symbolic variables in a force element, numbers in numpy)."""
 
     def rates(self, i, z, l, v, m):
         return []
@@ -44,6 +50,13 @@ class SumOfLaws(LegForceLaw):
     def __init__(self, laws):
         self.laws = list(laws)
         self.num_states = sum(law.num_states for law in self.laws)
+        self.num_inputs = sum(law.num_inputs for law in self.laws)
+
+    def bind_inputs(self, inputs) -> None:
+        start = 0
+        for law in self.laws:
+            law.bind_inputs(inputs[start : start + law.num_inputs])
+            start += law.num_inputs
 
     def _split(self, z):
         start = 0
