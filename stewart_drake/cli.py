@@ -111,12 +111,28 @@ def _integer(text: str, lowest: int) -> int:
     return value
 
 
+def _add_figure_format(parser) -> None:
+    parser.add_argument(
+        "--figure-format",
+        default="png",
+        metavar="FORMAT",
+        help="the report's figures as png (default), svg or pdf",
+    )
+
+
 def _count(text: str) -> int:
     return _integer(text, 1)
 
 
 def _index(text: str) -> int:
     return _integer(text, 0)
+
+
+def _port(text: str) -> int:
+    port = _integer(text, 1)
+    if port > 65535:
+        raise argparse.ArgumentTypeError(f"{port} is invalid: allowed a port in [1, 65535]")
+    return port
 
 
 def _add_run_length(parser) -> None:
@@ -193,7 +209,11 @@ def _convenience_overrides(args) -> list[str]:
     """--duration and --metrics-start as the --set items they stand for (applied after the
     explicit --set items)."""
     out = []
-    for option, key in (("duration", "duration"), ("metrics_start", "logging.metrics_start")):
+    for option, key in (
+        ("duration", "duration"),
+        ("metrics_start", "logging.metrics_start"),
+        ("realtime", "simulator.target_realtime_rate"),
+    ):
         value = getattr(args, option, None)
         if value is not None:
             out.append(f"{key}={value}")
@@ -235,11 +255,14 @@ def _controller(scenario) -> str:
 
 
 def cmd_validate(args) -> int:
+    from stewart_drake.experiments.margins import margins_table, scenario_margins
+
     path, scenario = _load(args)
     print(
         f"OK: {path} (name {scenario.name!r}, controller {_controller(scenario)}, "
         f"{scenario.duration:g} s)"
     )
+    print(margins_table(scenario_margins(scenario)))
     return 0
 
 
@@ -253,10 +276,10 @@ def cmd_simulate(args) -> int:
         else Path("results") / (f"{scenario.name}_{_controller(scenario)}")
     )
     meshcat = None
-    if args.meshcat:
+    if args.meshcat or args.meshcat_port is not None:
         from stewart_drake.experiments.visualization import start_meshcat
 
-        meshcat = start_meshcat()  # prints its URL
+        meshcat = start_meshcat(args.meshcat_port)  # prints its URL
         if scenario.simulator.target_realtime_rate <= 0:
             scenario.simulator.target_realtime_rate = 1.0  # watchable
     bar = ProgressBar(scenario.duration, f"{scenario.name} {_controller(scenario)}")
@@ -271,10 +294,12 @@ def cmd_simulate(args) -> int:
     )
     bar.close()
     s = result.summary
+    target = scenario.simulator.target_realtime_rate
     print(
         f"{scenario.name} / {_controller(scenario)}: {result.status} after "
         f"{result.simulated_time:.3f} s simulated in {result.wall_time:.2f} s wall "
-        f"({s.get('realtime_factor', float('nan')):.2f}x real time)"
+        f"({s.get('realtime_factor', float('nan')):.2f}x real time"
+        + (f", target {target:g}x)" if target > 0 else ")")
     )
     if result.message:
         print(f"  {result.message}")
@@ -289,7 +314,10 @@ def cmd_simulate(args) -> int:
         sys.stderr.write(f"{PROG}: interrupted: partial run saved in {result.out_dir}{kept}\n")
         return INTERRUPTED
     if meshcat is not None and sys.stdin.isatty():
-        input(f"Meshcat is still serving at {meshcat.web_url()}; press Enter to quit. ")
+        input(
+            f"Meshcat is still serving at {meshcat.web_url()} (the run's recording: its "
+            "animation controls; also replay.html); press Enter to quit. "
+        )
     return 0 if result.ok else RUN_FAILED
 
 
@@ -316,6 +344,7 @@ def cmd_reproduce(args) -> int:
             html_replay=not args.no_html,
             on_run_done=done,
             overrides=tuple(args.overrides),
+            figure_format=args.figure_format,
         )
     finally:
         bar.close()
@@ -373,21 +402,224 @@ def cmd_diagram(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from stewart_drake.experiments.export import export_run
+
+    target, run = export_run(args.run, args.format, args.out)
+    print(f"wrote {target}: {len(run.columns)} columns with their units, {len(run.time)} samples")
+    if run.note:
+        print(f"note: {run.note}", file=sys.stderr)
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+def cmd_teleop(args) -> int:
+    from stewart_drake.experiments.runner import check_output_dir
+    from stewart_drake.experiments.teleop import run_teleop
+    from stewart_drake.experiments.visualization import start_meshcat
+
+    _, scenario = _load(args)
+    out = (
+        Path(args.out)
+        if args.out
+        else Path("results") / f"{scenario.name}_{_controller(scenario)}_teleop"
+    )
+    check_output_dir(out)
+    meshcat = start_meshcat(args.meshcat_port)  # prints its URL
+    print(
+        "Move the platform with the pose sliders (or the keyboard: Q/E, W/S, A/D, J/L, I/K, "
+        "U/O) or a gamepad; Stop (space) stops it under control; Quit (Escape) or Ctrl-C "
+        "ends the session.",
+        flush=True,
+    )
+    result = run_teleop(scenario, meshcat, out, duration=args.session_duration)
+    s = result.summary
+    print(f"teleoperation: {result.status} after {result.simulated_time:.3f} s simulated")
+    if result.message:
+        print(f"  {result.message}")
+    if "max_translation_mm" in s:
+        print(
+            f"  largest error against the filtered reference: {s['max_translation_mm']:.4f} mm,"
+            f" {s['max_rotation_deg']:.4f} deg"
+        )
+    print(f"results: {result.out_dir}")
+    if result.status == "interrupted":
+        return INTERRUPTED
+    return 0 if result.status == "completed" else RUN_FAILED
+
+
+# ------------------------------------------------------------------------------------------
+def _hil_scenario(args):
+    """The scenario of a ``rig`` or ``control`` command, its LCM URL from ``--lcm``."""
+    _, scenario = _load(args)
+    if args.lcm is not None:
+        scenario.hil.lcm_url = args.lcm
+        scenario.hil.validate()
+    if scenario.hil.lcm_url.startswith("memq://"):
+        raise ConfigurationError(
+            f"--lcm = {scenario.hil.lcm_url!r} is invalid: memq:// reaches only its own "
+            "process; allowed a bus two processes share, e.g. udpm://239.255.76.67:7667?ttl=0"
+        )
+    return scenario
+
+
+def _save_process_run(result, out: Path, label: str) -> int:
+    from stewart_drake.experiments.runner import save_results
+
+    result.out_dir = save_results(result, out)
+    s = result.summary
+    print(f"{label}: {result.status} after {result.simulated_time:.3f} s simulated")
+    if result.message:
+        print(f"  {result.message}")
+    hil = s.get("hil", {})
+    for name in ("command_latency_ms", "period_jitter_ms", "cpu_per_sample_ms"):
+        if hil.get(name, {}).get("count"):
+            v = hil[name]
+            print(f"  {name}: p50 {v['p50']:.3f}, p99 {v['p99']:.3f}, max {v['max']:.3f}")
+    if "max_translation_mm" in s:
+        print(
+            f"  max translational error {s['max_translation_mm']:.4f} mm, max rotational "
+            f"error {s['max_rotation_deg']:.4f} deg"
+        )
+    print(f"results: {result.out_dir}")
+    if result.status == "interrupted":
+        return INTERRUPTED
+    return 0 if result.status == "completed" else RUN_FAILED
+
+
+def cmd_rig(args) -> int:
+    from stewart_drake.experiments.hil import Bus, RigProcess
+    from stewart_drake.experiments.runner import check_output_dir
+
+    scenario = _hil_scenario(args)
+    out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_rig"
+    check_output_dir(out)
+    rig = RigProcess(scenario, Bus(scenario.hil.lcm_url), realtime_rate=args.realtime)
+    print(
+        f"rig: {scenario.name} on {scenario.hil.lcm_url}, status on "
+        f"{scenario.hil.status_channel!r}, commands on {scenario.hil.command_channel!r}; "
+        "waiting for the controller",
+        flush=True,
+    )
+    return _save_process_run(rig.run(), out, f"rig {scenario.name}")
+
+
+def cmd_control(args) -> int:
+    from stewart_drake.experiments.hil import Bus, ControllerProcess
+    from stewart_drake.experiments.runner import check_output_dir
+
+    scenario = _hil_scenario(args)
+    out = (
+        Path(args.out)
+        if args.out
+        else Path("results") / f"{scenario.name}_{_controller(scenario)}_control"
+    )
+    check_output_dir(out)
+    control = ControllerProcess(scenario, Bus(scenario.hil.lcm_url))
+    print(
+        f"control: {scenario.name} / {_controller(scenario)} on {scenario.hil.lcm_url}; "
+        "waiting for the rig's status",
+        flush=True,
+    )
+    return _save_process_run(control.run(), out, f"control {scenario.name}")
+
+
+def _numbers(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of numbers")
+
+
+def cmd_workspace(args) -> int:
+    from stewart_drake.analysis.workspace_report import (
+        default_out_dir,
+        summary_table,
+        write_workspace_report,
+    )
+
+    _, scenario = _load(args)
+    out = Path(args.out) if args.out else default_out_dir(scenario.name)
+    summary = write_workspace_report(
+        scenario.geometry,
+        out,
+        scenario_name=scenario.name,
+        points=args.points,
+        heights_mm=args.heights,
+        yaws_deg=args.yaws,
+    )
+    print(summary_table(summary))
+    print(f"report: {out / 'workspace.json'} and {len(summary['files'])} figures in {out}")
+    return 0
+
+
+def cmd_trajectory(args) -> int:
+    from stewart_drake.analysis.command_preview import preview_command
+
+    _, scenario = _load(args)  # the workspace check included: a command out of reach is refused
+    out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_trajectory"
+    preview = preview_command(scenario, out if args.plot else None)
+    print(preview["text"])
+    if args.plot:
+        print(f"figure: {out / 'trajectory.png'}")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    from stewart_drake.experiments.calibration import (
+        CalibrationRunError,
+        CalibrationSettings,
+        calibrate,
+        load_poses,
+    )
+    from stewart_drake.experiments.calibration_report import console_summary
+
+    _, scenario = _load(args)  # every check before anything is created
+    settings = CalibrationSettings(
+        poses=args.poses,
+        design=args.design,
+        seed=args.seed,
+        instrument_seed=args.seed,
+        scale_errors=args.scale_errors,
+        move_time=args.move_time,
+        hold_time=args.hold_time,
+        measure_time=min(0.5 * args.hold_time, CalibrationSettings.measure_time),
+    )
+    poses = load_poses(args.pose_file) if args.pose_file else None
+    if poses is not None:
+        settings.poses = len(poses)
+    out = Path(args.out) if args.out else Path("results") / f"{scenario.name}_calibration"
+    bar = ProgressBar(1.0, f"calibrate {scenario.name}")
+
+    def progress(t, total):
+        bar.update(t / total, count=f"{t:.1f}/{total:.1f} s", note="" if t > 0.1 else "running")
+
+    try:
+        outcome = calibrate(scenario, settings, out, poses=poses, progress=progress)
+    except CalibrationRunError as error:
+        bar.close()
+        sys.stderr.write(f"{PROG}: {error} ({out} untouched)\n")
+        return INTERRUPTED if error.status == "interrupted" else RUN_FAILED
+    bar.close()
+    print(console_summary(outcome.report))
+    print(f"calibrated scenario: {out / 'calibrated.yaml'}\nreport: {out / 'calibration.md'}")
+    return 0
+
+
 # ------------------------------------------------------------------------------------------
 def cmd_study(args) -> int:
     from stewart_drake.studies import load_study, run_study
     from stewart_drake.studies.run import default_out_dir, write_sample_files
 
-    study = load_study(args.study, samples=args.samples)  # every check before any run
+    study = load_study(args.study, samples=args.samples, calibrate=args.calibrate)
     out = Path(args.out) if args.out else default_out_dir(study)
     if args.write_sample:
         for path, command in write_sample_files(study, out, args.write_sample):
             print(f"wrote {path}\n  rerun: {command}")
         return 0
-    bar = ProgressBar(
-        study.config.samples * len(study.config.controllers), f"study {study.config.name}"
-    )
-    first, step = [None], max(1, study.config.samples * len(study.config.controllers) // 20)
+    runs = study.config.samples * len(study.config.controllers) * (2 if study.calibration else 1)
+    bar = ProgressBar(runs, f"study {study.config.name}")
+    first, step = [None], max(1, runs // 20)
 
     def progress(done, total, row):
         if first[0] is None:
@@ -414,6 +646,7 @@ def cmd_study(args) -> int:
             workers=args.workers,
             progress=progress,
             report=not args.no_report,
+            figure_format=args.figure_format,
         )
     except KeyboardInterrupt:
         bar.close()
@@ -438,7 +671,13 @@ def cmd_study(args) -> int:
                 f"(95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)"
             )
         print(f"report: {out / 'report.md'}")
-    return RUN_FAILED if result.statuses.get("failed") else 0
+    if result.calibration:
+        from stewart_drake.studies.calibration_report import console_summary
+
+        print(console_summary(result.calibration))
+        print(f"before / after calibration: {out / 'calibration.md'}")
+    failed = any(k.endswith("failed") and v for k, v in result.statuses.items())
+    return RUN_FAILED if failed else 0
 
 
 class _Parser(argparse.ArgumentParser):
@@ -476,7 +715,28 @@ def build_parser() -> argparse.ArgumentParser:
     _add_controller(p)
     _add_run_length(p)
     _add_set(p)
-    p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat")
+    p.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="show the run live in Meshcat (paced at real time unless --realtime says "
+        "otherwise); the recording stays in Meshcat to scrub and is saved as replay.html",
+    )
+    p.add_argument(
+        "--meshcat-port",
+        type=_port,
+        metavar="PORT",
+        help="the Meshcat server's port (implies --meshcat; default: the first free from 7000)",
+    )
+    p.add_argument(
+        "--realtime",
+        type=_positive,
+        nargs="?",
+        const=1.0,
+        metavar="RATE",
+        help="pace the run at RATE times real time (default 1; sets "
+        "simulator.target_realtime_rate); the achieved rate is printed and stored in "
+        "summary.json",
+    )
     p.add_argument(
         "--html",
         action="store_true",
@@ -513,7 +773,96 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--no-html", action="store_true", help="skip the Meshcat replay of the four-axis RNTC run"
     )
+    _add_figure_format(p)
     p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser(
+        "teleop",
+        help="move the platform by hand in Meshcat (pose sliders, keyboard, gamepad)",
+        description="Teleoperation: Meshcat's pose sliders and a gamepad ask for a plate "
+        "pose, kept inside the reachable workspace and passed through a rate-, "
+        "acceleration- and jerk-limited reference filter to the controller; the closed loop "
+        "runs at real time with the supervisor on. Stop: the controlled stop; Quit or Ctrl-C "
+        "ends the session, saved like a run (logs, summary, replay.html). "
+        "docs/teleoperation.md.",
+    )
+    p.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        nargs="?",
+        default=DEFAULT_SCENARIO,
+        help=f"scenario file or paper scenario name (default: {DEFAULT_SCENARIO}; its "
+        "platform, controller and teleop: section; the command gives the start pose only)",
+    )
+    _add_controller(p)
+    _add_set(p)
+    p.add_argument(
+        "--duration",
+        type=_positive,
+        metavar="S",
+        dest="session_duration",
+        help="end the session after S s of simulated time (default: when you press Quit)",
+    )
+    p.add_argument(
+        "--meshcat-port",
+        type=_port,
+        metavar="PORT",
+        help="the Meshcat server's port (default: the first free from 7000)",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output folder (default: results/<name>_<controller>_teleop)",
+    )
+    p.set_defaults(func=cmd_teleop)
+
+    hil_help = (
+        "LCM URL of the bus (default: the scenario's hil.lcm_url, "
+        "udpm://239.255.76.67:7667?ttl=0; memq:// in one process only)"
+    )
+    p = sub.add_parser(
+        "rig",
+        help="run the simulated rig as a process that talks LCM (hardware in the loop)",
+        description="Run the rig (plant, drives, encoders, gyro, faults) paced at real time: "
+        "every 3 ms it publishes a status_t on hil.status_channel and applies the "
+        "command_t that answers it when it arrives; a watchdog removes the forces after "
+        "hil.command_watchdog_samples samples without a new command. Waits for the "
+        "controller (stewart-drake control) first. docs/hardware_in_the_loop.md.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file or paper scenario name")
+    p.add_argument("--lcm", metavar="URL", help=hil_help)
+    _add_run_length(p)
+    _add_set(p)
+    p.add_argument(
+        "--realtime",
+        type=_positive,
+        default=1.0,
+        metavar="RATE",
+        help="pace at RATE times real time (default 1)",
+    )
+    p.add_argument("--out", metavar="DIR", help="output folder (default: results/<name>_rig)")
+    p.set_defaults(func=cmd_rig)
+
+    p = sub.add_parser(
+        "control",
+        help="run the controller stack as a process that talks LCM to a rig",
+        description="Run the controller stack (command, estimator, controller, "
+        "supervisor) on the rig's status stream: each status_t is answered by a command_t. "
+        "A watchdog starts the controlled stop when no status has come for "
+        "hil.status_watchdog_samples sample periods and ends the run after "
+        "hil.stale_exit_time more. docs/hardware_in_the_loop.md.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file or paper scenario name")
+    p.add_argument("--lcm", metavar="URL", help=hil_help)
+    _add_controller(p)
+    _add_run_length(p)
+    _add_set(p)
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output folder (default: results/<name>_<controller>_control)",
+    )
+    p.set_defaults(func=cmd_control)
 
     p = sub.add_parser(
         "diagram",
@@ -566,8 +915,86 @@ def build_parser() -> argparse.ArgumentParser:
         help="only write the scenario file of sample K (one plain scenario that "
         "`simulate` runs) into DIR/samples/ and print its rerun command",
     )
+    p.add_argument(
+        "--calibrate",
+        type=_count,
+        metavar="N",
+        help="also calibrate each sample in the twin with N poses (stewart-drake calibrate) "
+        "and run it again after: the report compares before and after (docs/calibration.md)",
+    )
     p.add_argument("--no-report", action="store_true", help="store the runs only")
+    _add_figure_format(p)
     p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser(
+        "export",
+        help="write a run's logs as CSV, Parquet or MCAP, every column named with its unit",
+        description="Export the logs of a run folder (as `simulate --out` writes; "
+        "logs.npz and signals.json) with every column named and its unit "
+        "(a CSV header reads `pose.x [m]`). A run written before runs described "
+        "their signals is named by this version's table, with a note.",
+    )
+    p.add_argument("run", metavar="RUN", help="a run's folder (or its logs.npz)")
+    p.add_argument(
+        "--format",
+        default="csv",
+        metavar="FORMAT",
+        help="csv (default), parquet (units in the field metadata) or mcap (Foxglove, "
+        "PlotJuggler: one JSON channel per signal)",
+    )
+    p.add_argument("--out", metavar="FILE", help="output file (default: RUN/logs.<format>)")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser(
+        "calibrate",
+        help="kinematic calibration in the twin: identify the joints and encoder offsets, "
+        "write the calibrated scenario",
+        description="Choose poses (D-optimal), drive the simulated platform through them "
+        "under the scenario's closed loop, measure each with a laser tracker model (10 um, "
+        "2 arc-seconds), identify the 36 joint coordinates and six encoder zero offsets "
+        "and write DIR/calibrated.yaml (what the controllers and the estimator know "
+        "replaced, the plant unchanged) with a report (docs/calibration.md).",
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file or paper scenario name")
+    p.add_argument(
+        "--poses", type=_count, default=30, metavar="N", help="poses to measure (default 30)"
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output folder (default: results/<scenario name>_calibration); new, empty or "
+        "an earlier calibration's",
+    )
+    p.add_argument(
+        "--design",
+        choices=("d-optimal", "random"),
+        default="d-optimal",
+        help="how the poses are chosen among workspace candidates (default d-optimal)",
+    )
+    p.add_argument(
+        "--pose-file",
+        metavar="CSV",
+        help="measure these poses instead (header x,y,z,roll,pitch,yaw; m, rad)",
+    )
+    p.add_argument(
+        "--scale-errors", action="store_true", help="identify the encoders' scale errors too"
+    )
+    p.add_argument(
+        "--seed", type=_index, default=0, help="candidates and instrument noise (default 0)"
+    )
+    p.add_argument(
+        "--move-time", type=_positive, default=0.8, metavar="S", help="per move (0.8 s)"
+    )
+    p.add_argument(
+        "--hold-time",
+        type=_positive,
+        default=0.8,
+        metavar="S",
+        help="per hold (0.8 s; its last half, at most 0.4 s, is averaged)",
+    )
+    _add_controller(p)
+    _add_set(p)
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser(
         "validate",
@@ -579,6 +1006,59 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_length(p)
     _add_set(p)
     p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser(
+        "workspace",
+        help="the reachable workspace, cond(J) and force capability of a scenario's platform",
+        description="Ranges along each axis from home, x-y slices at several heights and "
+        "roll-pitch slices at several yaws (limited by the stroke, the joints' angle limits, "
+        "leg-leg clearance and singularity), maps of cond(J) and of the payload: "
+        "workspace.json and PNGs (docs/workspace.md).",
+    )
+    p.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        nargs="?",
+        default=DEFAULT_SCENARIO,
+        help=f"scenario file or paper scenario name whose geometry is mapped (default: "
+        f"{DEFAULT_SCENARIO})",
+    )
+    _add_set(p)
+    p.add_argument(
+        "--out", metavar="DIR", help="output folder (default: results/<name>_workspace)"
+    )
+    p.add_argument(
+        "--points", type=_count, default=81, metavar="N", help="grid points per side (81)"
+    )
+    p.add_argument(
+        "--heights",
+        type=_numbers,
+        metavar="MM,MM,...",
+        help="heights of the x-y slices, mm from home (default: five across the heave range)",
+    )
+    p.add_argument(
+        "--yaws",
+        type=_numbers,
+        metavar="DEG,...",
+        help="yaws of the roll-pitch slices, deg (default: -1/2, 0, +1/2 of the yaw range)",
+    )
+    p.set_defaults(func=cmd_workspace)
+
+    p = sub.add_parser(
+        "trajectory",
+        help="preview a scenario's command, its leg lengths and margins, before any run",
+        description="The command's range, peak rate and acceleration per axis, the legs' "
+        "shortest and longest lengths and the command's margins (stroke, joints, clearance, "
+        "cond(J), force); with --plot also trajectory.png (docs/trajectories.md).",
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file or paper scenario name")
+    _add_run_length(p)
+    _add_set(p)
+    p.add_argument("--plot", action="store_true", help="also write trajectory.png into --out")
+    p.add_argument(
+        "--out", metavar="DIR", help="folder for --plot (default: results/<name>_trajectory)"
+    )
+    p.set_defaults(func=cmd_trajectory)
     return parser
 
 

@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from stewart_drake.digital.commands import trajectory
 from stewart_drake.digital.supervisor import SupervisorLimits, supervisor_limits
@@ -32,7 +31,7 @@ from stewart_drake.experiments.controller_stack import ControllerStack, build_co
 from stewart_drake.experiments.rig import Rig, build_rig
 from stewart_drake.experiments.scenarios import Scenario
 from stewart_drake.experiments.visualization import add_visualizer
-from stewart_drake.experiments.wiring import LOGGED, log_ports
+from stewart_drake.experiments.wiring import add_logger, aligned_logs
 from stewart_drake.hardware.task_model import task_model_of
 
 
@@ -79,30 +78,14 @@ class ClosedLoop:
         self.stack.set_initial_pose(root_context, q0)
 
     def logs(self, root_context) -> dict[str, np.ndarray]:
-        """Every logged signal as an array (samples x size), plus ``time``, aligned so that
-        row k is the value in effect at ``time[k]``.
-
-        Drake publishes a time's loggers before its discrete updates, so a sampled stage's
-        log at t_k holds what it output during [t_{k-1}, t_k); those signals are moved one
-        row earlier, and the last row, whose successor was never logged, is dropped from
-        every signal. (This holds because logging.period divides the sample period.) The
-        plant's truth is continuous and exact.
-        """
-        log = self.loggers["all"].FindLog(root_context)
-        data = log.data().T
-        rows = max(len(data) - 1, 1)
-        out = {"time": log.sample_times()[:rows].copy()}
-        # With a discrete plant the stages sample ahead of the grid (sample_offset) and the
-        # logger at t_k already sees what they committed for t_k: no shift.
-        shift = self.sample_offset == 0.0
-        for name, (part, _) in LOGGED.items():
-            start, stop = self.log_columns[name]
-            signal = data[:, start:stop]
-            held = part not in self.continuous_parts
-            out[name] = (
-                signal[1 : rows + 1] if shift and held and len(data) > 1 else signal[:rows]
-            ).copy()
-        return out
+        """Every logged signal as an array (samples x size), plus ``time``
+        (:func:`.wiring.aligned_logs`)."""
+        return aligned_logs(
+            self.loggers["all"].FindLog(root_context),
+            self.log_columns,
+            continuous_parts=self.continuous_parts,
+            sample_offset=self.sample_offset,
+        )
 
 
 def build_closed_loop(scenario: Scenario, *, meshcat=None, controller=None) -> ClosedLoop:
@@ -128,32 +111,8 @@ def build_closed_loop(scenario: Scenario, *, meshcat=None, controller=None) -> C
         controller=controller,
     )
     builder = DiagramBuilder()
-    builder.AddSystem(rig.diagram)
-    builder.AddSystem(stack.diagram)
-    builder.Connect(
-        stack.diagram.GetOutputPort(stack_ports.FORCE_COMMAND),
-        rig.diagram.GetInputPort(rig_ports.FORCE_COMMAND),
-    )
-    builder.Connect(
-        rig.diagram.GetOutputPort(rig_ports.MEASURED_LENGTHS),
-        stack.diagram.GetInputPort(stack_ports.MEASURED_LENGTHS),
-    )
-    if rig.diagram.HasInputPort(rig_ports.BRAKE_COMMAND):  # plant.brakes.enabled
-        builder.Connect(
-            stack.diagram.GetOutputPort(stack_ports.BRAKE_COMMAND),
-            rig.diagram.GetInputPort(rig_ports.BRAKE_COMMAND),
-        )
-    # One logger for everything (a Multiplexer in front): every extra logger would cost
-    # the simulator per integrator step, not per sample. The rig's signals first: without
-    # drives or force faults the applied force is the stack's command itself.
-    ports, log_columns = log_ports(
-        [(rig.diagram, rig.log_sources), (stack.diagram, stack.log_sources)]
-    )
-    mux = builder.AddNamedSystem("log_mux", Multiplexer([p.size() for p in ports]))
-    for i, port in enumerate(ports):
-        builder.Connect(port, mux.get_input_port(i))
-    logger = LogVectorOutput(mux.get_output_port(0), builder, scenario.logging.period)
-    logger.set_name("logger")
+    wire_rig_and_stack(builder, rig, stack)
+    logger, log_columns = add_logger(builder, log_sources_of(rig, stack), scenario.logging.period)
     visualizer = None
     if meshcat is not None:
         visualizer = add_visualizer(
@@ -175,6 +134,33 @@ def build_closed_loop(scenario: Scenario, *, meshcat=None, controller=None) -> C
         continuous_parts=continuous,
         sample_offset=scenario.plant.sample_offset,
     )
+
+
+def wire_rig_and_stack(builder: DiagramBuilder, rig: Rig, stack: ControllerStack) -> None:
+    """Add both diagrams to ``builder`` and wire them: the stack's ``force_command`` to the
+    rig's, the rig's ``measured_lengths`` to the stack's, and the supervisor's
+    ``brake_command`` to the rig's holding brakes where the plant has them."""
+    builder.AddSystem(rig.diagram)
+    builder.AddSystem(stack.diagram)
+    builder.Connect(
+        stack.diagram.GetOutputPort(stack_ports.FORCE_COMMAND),
+        rig.diagram.GetInputPort(rig_ports.FORCE_COMMAND),
+    )
+    builder.Connect(
+        rig.diagram.GetOutputPort(rig_ports.MEASURED_LENGTHS),
+        stack.diagram.GetInputPort(stack_ports.MEASURED_LENGTHS),
+    )
+    if rig.diagram.HasInputPort(rig_ports.BRAKE_COMMAND):  # plant.brakes.enabled
+        builder.Connect(
+            stack.diagram.GetOutputPort(stack_ports.BRAKE_COMMAND),
+            rig.diagram.GetInputPort(rig_ports.BRAKE_COMMAND),
+        )
+
+
+def log_sources_of(rig: Rig, stack: ControllerStack) -> list:
+    """The logged signals of both, the rig's first (without drives or force faults the
+    applied force is the stack's command itself), for :func:`.wiring.add_logger`."""
+    return [(rig.diagram, rig.log_sources), (stack.diagram, stack.log_sources)]
 
 
 def controller_site_for(scenario: Scenario) -> ControllerSite:

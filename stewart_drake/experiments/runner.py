@@ -23,6 +23,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from stewart_drake.experiments.closed_loop import ClosedLoop, build_closed_loop
+from stewart_drake.experiments.margins import scenario_margins
 from stewart_drake.experiments.metrics import final_state, summarize
 from stewart_drake.experiments.numerics import NonFiniteMonitor, plan_loop
 from stewart_drake.experiments.results import (
@@ -32,6 +33,7 @@ from stewart_drake.experiments.results import (
     staging_folder,
 )
 from stewart_drake.experiments.scenarios import Scenario, dump_scenario
+from stewart_drake.experiments.signals import SIGNALS_FILE, signals_json
 from stewart_drake.experiments.visualization import (
     finish_recording,
     start_meshcat,
@@ -139,8 +141,11 @@ def run_scenario(
     ``controller`` replaces the scenario's controller (see :func:`.build_closed_loop`).
 
     ``progress(t, duration)`` is called every 0.09 s of simulated time. ``meshcat`` shows
-    the run live; ``html_replay`` (default: ``scenario.logging.save_html_replay``) also
-    records it and writes ``replay.html`` into ``out_dir``.
+    the run live and records it: at the end the recording is published into that Meshcat
+    (its animation controls scrub it) and written as ``replay.html`` into ``out_dir``;
+    ``html_replay`` (default: ``scenario.logging.save_html_replay``) records a run that
+    is not shown live the same way. ``simulator.target_realtime_rate`` paces the run;
+    ``summary["realtime"]`` holds the rate asked for and the rate achieved.
     """
     html_replay = scenario.logging.save_html_replay if html_replay is None else html_replay
     with contextlib.ExitStack() as stack:
@@ -172,10 +177,12 @@ def _build(scenario, meshcat, controller):
 
 def _run(scenario, out_dir, meshcat, progress, html_replay, controller) -> RunResult:
     live = meshcat is not None
+    html_replay = html_replay or live  # a live run keeps its recording
     if html_replay and not live:
         scenario.validate()  # a bad scenario starts no server
         meshcat = start_meshcat(verbose=False)
     scenario, loop, simulator, context, plan = _build(scenario, meshcat, controller)
+    margins = scenario_margins(scenario)  # the command's, before it runs (docs/workspace.md)
     tripped = []
     monitor = _divergence_monitor(loop, tripped)
     non_finite = NonFiniteMonitor(loop, tripped)
@@ -223,6 +230,11 @@ def _run(scenario, out_dir, meshcat, progress, html_replay, controller) -> RunRe
             simulated_time_s=float(context.get_time()),
             wall_time_s=wall,
             realtime_factor=float(context.get_time() / wall) if wall > 0 else math.nan,
+            realtime={
+                "target_rate": float(scenario.simulator.target_realtime_rate),
+                "achieved_rate": float(simulator.get_actual_realtime_rate()),
+            },
+            command_margins=margins,
         )
         result = RunResult(
             scenario, status, message, logs, summary, wall, context.get_time(), loop=loop
@@ -311,7 +323,8 @@ def check_output_dir(out_dir) -> Path:
 
 
 def save_results(result: RunResult, out_dir, replay_html: str | None = None) -> Path:
-    """Write ``logs.npz``, ``summary.json``, ``scenario.yaml`` (and ``replay.html``) into
+    """Write ``logs.npz``, ``signals.json`` (every logged column's name, unit and meaning:
+    :mod:`.signals`), ``summary.json``, ``scenario.yaml`` (and ``replay.html``) into
     ``out_dir``: everything is written into a temporary folder beside it that then takes
     its name, so a reader sees the old results or the complete new ones, never a part (the
     old folder is moved aside first and put back if the move fails; an interrupted run
@@ -321,6 +334,8 @@ def save_results(result: RunResult, out_dir, replay_html: str | None = None) -> 
         tmp = staging_folder(out_dir)
         try:
             np.savez_compressed(tmp / "logs.npz", **result.logs)
+            controller = result.summary.get("controller")
+            (tmp / SIGNALS_FILE).write_text(signals_json(result.logs, controller))
             (tmp / "scenario.yaml").write_text(dump_scenario(result.scenario))
             if replay_html is not None:
                 (tmp / "replay.html").write_text(replay_html)

@@ -11,6 +11,7 @@ claim is one more entry of ``PAPER_CLAIMS``.
 from dataclasses import asdict
 
 from stewart_drake.digital.gains import ControllerConfig
+from stewart_drake.experiments.bounds import PAPER_RNTC_BOUNDS
 from stewart_drake.reproduction import criteria
 from stewart_drake.reproduction.criteria import FAILS, HOLDS, Criterion, finite
 from stewart_drake.reproduction.criteria import fmt as _fmt
@@ -54,7 +55,7 @@ _NAME = {"max_translation_mm": "translation", "max_rotation_deg": "rotation"}
 #: Sec. 4.2, four-axis command (Figs. 11-13): (comparison, bound) of each controller's max
 #: errors ("RNTC stays below 0.4 mm / 0.3 deg, NCFFC exceeds 0.5 mm / 0.4 deg, ...").
 _FOUR_AXIS_BOUNDS = {
-    "RNTC": ("below", 0.4, 0.3),
+    "RNTC": ("below", *PAPER_RNTC_BOUNDS.values()),
     "NCFFC": ("above", 0.5, 0.4),
     "PIDFFC": ("above", 1.0, 1.5),
 }
@@ -267,12 +268,16 @@ PAPER_FOUR_AXIS = {
 
 
 def paper_bounds() -> dict:
-    """``{experiment: {controller: (mm, deg)}}`` of the paper's numbers, for the bar chart."""
+    """``{experiment: {controller: ((mm, comparison), (deg, comparison))}}`` of the paper's
+    numbers, for the bar chart: ``below`` an upper bound ("< 0.4"), ``above`` a lower one
+    ("> 0.5"); ``(None, None)`` where the paper gives none."""
     out = {}
     for c in PAPER_CLAIMS:
         if c.kind == "paper" and c.comparison in ("below", "above") and c.quantity in MEASURES:
-            pair = out.setdefault(c.experiment, {}).setdefault(c.controllers[0], [None, None])
-            pair[list(MEASURES).index(c.quantity)] = c.bound
+            pair = out.setdefault(c.experiment, {}).setdefault(
+                c.controllers[0], [(None, None), (None, None)]
+            )
+            pair[list(MEASURES).index(c.quantity)] = (c.bound, c.comparison)
     return {e: {k: tuple(v) for k, v in runs.items()} for e, runs in out.items()}
 
 

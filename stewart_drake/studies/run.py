@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from stewart_drake.experiments.batch import dask_client, run_tasks
+from stewart_drake.experiments.figure_files import check_figure_format
 from stewart_drake.studies.execution import failed_row, run_row, study_tasks
 from stewart_drake.studies.sampling import draw_sample, draw_samples
 from stewart_drake.studies.spec import Study, load_study
@@ -28,6 +29,8 @@ class StudyResult:
     wall_time_s: float
     statuses: dict = field(default_factory=dict)  # status -> count, over the whole store
     report: dict | None = None
+    # a calibration study's comparison before / after (studies/calibration_report.py)
+    calibration: dict | None = None
 
 
 def default_out_dir(study: Study) -> Path:
@@ -44,13 +47,15 @@ def run_study(
     progress=None,
     report: bool = True,
     client=None,
+    figure_format: str = "png",
 ) -> StudyResult:
     """Run ``study`` (a :class:`.spec.Study`, or the path of a study file) into ``out_dir``.
 
     ``samples`` overrides the study's count; ``scheduler`` is the address of a running
     Dask scheduler (default: a LocalCluster of ``workers`` single-threaded processes, one
     per core); ``client``, an existing ``distributed.Client``, is used as it is.
-    ``progress(done, total, row)`` is called after each run is stored. Everything is
+    ``progress(done, total, row)`` is called after each run is stored; the report's
+    figures are drawn as ``figure_format`` (png, svg or pdf). Everything is
     checked before any run (ConfigurationError). Interrupted (KeyboardInterrupt), the store
     keeps every finished run and a new call with the same ``out_dir`` runs only the rest.
     """
@@ -59,8 +64,13 @@ def run_study(
     elif samples is not None:
         study.config.samples = samples
         study.config.validate()
+    check_figure_format(figure_format)
     drawn = draw_samples(study)  # every sample checked before anything is written
     out_dir = Path(out_dir) if out_dir is not None else default_out_dir(study)
+    if study.calibration is not None:
+        return _run_calibration_study(
+            study, drawn, out_dir, scheduler, workers, progress, report, client
+        )
     store = ResultStore(out_dir, study)
     done = store.done_pairs()
     controllers = study.config.controllers
@@ -108,7 +118,40 @@ def run_study(
     if report:  # matplotlib only when a report is drawn
         from stewart_drake.studies.report import write_report
 
+        result.report = write_report(out_dir, study=study, figure_format=figure_format)
+    return result
+
+
+def _run_calibration_study(study, drawn, out_dir, scheduler, workers, progress, report, client):
+    from stewart_drake.studies.calibration import CALIBRATED, run_calibration_study
+
+    start = time.perf_counter()
+    counts = run_calibration_study(
+        study,
+        drawn,
+        out_dir,
+        scheduler=scheduler,
+        workers=workers,
+        progress=progress,
+        client=client,
+    )
+    result = StudyResult(
+        study,
+        out_dir,
+        counts["runs_total"],
+        counts["runs_done_before"],
+        counts["runs_new"],
+        time.perf_counter() - start,
+        counts["statuses"],
+    )
+    if report:
+        from stewart_drake.studies.calibration import calibrated_study
+        from stewart_drake.studies.calibration_report import write_calibration_report
+        from stewart_drake.studies.report import write_report
+
         result.report = write_report(out_dir, study=study)
+        write_report(out_dir / CALIBRATED, study=calibrated_study(study))
+        result.calibration = write_calibration_report(out_dir)
     return result
 
 
