@@ -396,12 +396,12 @@ def test_routed_outputs_equal_the_stages_own_ports():
     }
     # rig: truth's leg_lengths, task_pose, task_velocity; controller stack: estimator's
     # q_hat, qdot_hat, qddot_hat, fk_status, RNTC's force, saturated, supervisor's force,
-    # status
+    # status, brake
     selectors = {
         part: getattr(loop, part).diagram.GetSubsystemByName("stage_outputs")
         for part in ("rig", "stack")
     }
-    assert {k: s.num_output_ports() for k, s in selectors.items()} == {"rig": 3, "stack": 8}
+    assert {k: s.num_output_ports() for k, s in selectors.items()} == {"rig": 3, "stack": 9}
     for selector in selectors.values():
         for i in range(selector.num_output_ports()):
             port = selector.get_output_port(i)
@@ -413,7 +413,12 @@ def test_routed_outputs_equal_the_stages_own_ports():
                 own.Eval(stages[stage].GetMyContextFromRoot(context)),
                 err_msg=port.get_name(),
             )
-            assert np.any(value != 0.0) or name in ("fk_status", "saturated", "status"), name
+            assert np.any(value != 0.0) or name in (
+                "fk_status",
+                "saturated",
+                "status",
+                "brake",  # released in normal operation
+            ), name
     for reader, name, stage in (
         (loop.controller, "q_hat", loop.estimator),
         (loop.supervisor, "force", loop.controller),

@@ -39,7 +39,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from stewart_drake.digital.commands import trajectory
-from stewart_drake.digital.supervisor import describe_status
+from stewart_drake.digital.supervisor import STATES, describe_status
 from stewart_drake.experiments import controller_stack as stack_ports
 from stewart_drake.experiments import rig as rig_ports
 from stewart_drake.experiments.closed_loop import controller_site_for, supervisor_limits_for
@@ -53,6 +53,9 @@ from stewart_drake.experiments.wiring import add_logger, aligned_logs
 from stewart_drake.framework.sampled import SAMPLE_PERIOD
 from stewart_drake.mechanism.geometry import AXES
 from stewart_drake.mechanism.kinematics import inverse_kinematics
+
+#: The supervisor's states in which it sends no force and engages the brakes.
+_BRAKED_STATES = (STATES.index("stopped"), STATES.index("off"))
 
 #: The rig's statuses carry the sample's time in microseconds.
 MICROSECONDS = 1e6
@@ -149,11 +152,14 @@ class RigProcess:
         builder.Connect(
             self._drive.get_output_port(), self.rig.diagram.GetInputPort(rig_ports.FORCE_COMMAND)
         )
+        self._brake = None
         if self.rig.diagram.HasInputPort(rig_ports.BRAKE_COMMAND):
-            # the bus carries forces only: the holding brakes stay released (hardware/brakes.py)
-            released = builder.AddNamedSystem("brake_released", ConstantVectorSource(np.zeros(1)))
+            # the holding brakes (hardware/brakes.py) engage whenever the drives send no
+            # force: the supervisor stopped or off (its state in the command), or the
+            # command watchdog removed the forces
+            self._brake = builder.AddNamedSystem("brake_command", ConstantVectorSource([0.0]))
             builder.Connect(
-                released.get_output_port(),
+                self._brake.get_output_port(),
                 self.rig.diagram.GetInputPort(rig_ports.BRAKE_COMMAND),
             )
         sources = [(self.rig.diagram, self.rig.log_sources)]
@@ -192,6 +198,12 @@ class RigProcess:
         bus.subscribe(self.config.command_channel, self._on_command)
         self.simulator.Initialize()
         self.sample()
+
+    def _set_brake(self, engaged: bool) -> None:
+        if self._brake is not None:
+            self._brake.get_mutable_source_value(
+                self._brake.GetMyMutableContextFromRoot(self.context)
+            ).set_value([float(engaged)])
 
     def _set_drive(self, force) -> None:
         self._drive.get_mutable_source_value(
@@ -265,6 +277,7 @@ class RigProcess:
         self._last_new_command_sample = self.k
         if self.forces_enabled:
             self._set_drive(message.force)
+            self._set_brake(message.supervisor_state in _BRAKED_STATES)
 
     def integrate(self) -> None:
         """The rest of sample k's interval, to t_{k+1}."""
@@ -286,6 +299,7 @@ class RigProcess:
             self.forces_enabled = False
             self.watchdog_tripped_at = self.sample_time(self.k)
             self._set_drive(np.zeros(6))
+            self._set_brake(True)
         self.sample()
         self.publish_status()
 
