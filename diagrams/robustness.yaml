@@ -15,6 +15,9 @@ study:
 scenario:
   duration: 3.0                    # s: 2 s of metrics after the 1 s fade-in, one full period
   logging: {metrics_start: 1.0}    #    of the slowest (0.5 Hz) component
+  # the payload drawn below (up to 12 kg) is unknown to the controllers: the supervisor
+  # is told that the plate may carry that much unmodelled (docs/supervisor.md)
+  supervisor: {unknown_payload_mass: 12.0}
   uncertainty:
     resample_noise_seeds: true     # a new encoder and gyro noise sequence per sample
     parameters:

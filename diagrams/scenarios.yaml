@@ -54,12 +54,14 @@ pid_vs_pidffc:
 # Beyond the paper: the four-axis command with a 12 kg payload (half the plate's mass, its
 # centre of mass 0.1 m above the plate) that only the plant knows about. The controllers keep
 # the paper's nominal model of the bare 24 kg plate: this is the model error RNTC's robust
-# term is meant to absorb.
+# term is meant to absorb. The supervisor is told that the plate may carry up to 12 kg that
+# the controllers do not model, and allows for its weight (docs/supervisor.md).
 four_axis_payload: &four_axis_payload
   <<: *four_axis
   name: four_axis_payload
   description: "Beyond the paper: four-axis command with an unmodelled 12 kg payload."
   plant: {payload_mass: 12.0, payload_height: 0.1}
+  supervisor: {unknown_payload_mass: 12.0}
 
 # Beyond the paper: four_axis_payload under RNTC with an integral of the pose error added to
 # Eq. 13 (controller.task_space.Ki, diagonal; zero in the paper). The integral time constants

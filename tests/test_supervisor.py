@@ -60,7 +60,9 @@ def make(**fields):
 
 def nominal(k, rest, **changes):
     """Inputs of a platform at rest at home under ``force``; the readings alternate by
-    one encoder step (2.5 um), as a noisy encoder at rest does."""
+    one encoder step (2.5 um), as a noisy encoder at rest does, and the controller's force
+    with them by a micronewton (a live controller's output follows its inputs: a force
+    bit-identical while they change is a stale one)."""
     inputs = dict(
         measured_lengths=L_HOME + 2.5e-6 * (k % 2),
         q_hat=HOME,
@@ -68,7 +70,7 @@ def nominal(k, rest, **changes):
         qddot_hat=np.zeros(6),
         fk_status=[1.0, 2.0, 1e-9],
         reference=np.concatenate([HOME, np.zeros(12)]),
-        force=rest,
+        force=rest + 1e-6 * (k % 2),
         saturated=np.zeros(6),
     )
     inputs.update(changes)
@@ -96,7 +98,7 @@ def test_quiet_at_rest_and_passes_the_force_through_bit_for_bit(rest_force):
     stepper = make()
     for k, o in enumerate(run(stepper, 200, rest_force)):
         assert o["status"].tolist() == [0.0, 0.0, -1.0, -1.0], k
-        np.testing.assert_array_equal(o["force"], rest_force)
+        np.testing.assert_array_equal(o["force"], nominal(k, rest_force)["force"])
 
 
 def test_quiet_with_a_reading_exactly_constant_under_the_holding_force(rest_force):
@@ -266,18 +268,19 @@ def test_saturation_longer_than_allowed(rest_force):
 
 def test_cylinder_not_following(rest_force):
     """Leg 3 is sent 150 N more than the rest force while the plate stays at rest: a
-    cylinder that does not deliver it (the residual filter's step response crosses
-    breakaway + margin = 109 N after ln(150 / 41) * 60 ms = 78 ms, 26 samples, and must
-    stay above for half of follow_time, 10 samples)."""
+    cylinder that does not deliver it (the residual filter's step response crosses the
+    band at rest, the whole static friction range allowed (friction_range's 1.25 x the
+    breakaway, 99 N) + margin = 129 N, after ln(150 / 21) * 60 ms = 118 ms, 40 samples,
+    and must stay above for half of follow_time, 10 samples)."""
     stepper = make(follow_time=0.06, follow_force_margin=30.0)
     lim = stepper.system.limits
     extra = np.zeros(6)
     extra[3] = 150.0
     # the force sent at sample k enters the residual at k + 1 (f_prev)
     k, code, leg = first_trip(
-        run(stepper, 80, rest_force, lambda k: dict(force=rest_force + extra))
+        run(stepper, 80, rest_force, lambda k: dict(force=nominal(k, rest_force)["force"] + extra))
     )
-    threshold = lim.breakaway[3] + 30.0
+    threshold = 1.25 * lim.breakaway[3] + 30.0
     expected = (
         11 + 9 + math.ceil(math.log(150.0 / (150.0 - threshold)) / -math.log(math.exp(-T / 0.06)))
     )
@@ -285,7 +288,9 @@ def test_cylinder_not_following(rest_force):
     assert abs(k - expected) <= 1
     out = stepper.step(**nominal(90, rest_force))
     assert out["status"][0] == OFF and np.all(out["force"] == 0.0)  # actuator_reaction
-    small = run(make(), 80, rest_force, lambda k: dict(force=rest_force + 0.5 * extra))
+    small = run(
+        make(), 80, rest_force, lambda k: dict(force=nominal(k, rest_force)["force"] + 0.5 * extra)
+    )
     assert first_trip(small) is None
 
 
@@ -321,7 +326,8 @@ def test_controlled_stop_holds_lowers_ramps_and_stops(rest_force):
 def test_forces_off_reaction(rest_force):
     stepper = make(reaction="forces_off")
     out = run(stepper, 20, rest_force, lambda k: dict(q_hat=HOME + [0.05, 0, 0, 0, 0, 0]))
-    assert out[9]["status"][0] == 0 and np.all(out[9]["force"] == rest_force)
+    sent = nominal(9, rest_force)["force"]
+    assert out[9]["status"][0] == 0 and np.all(out[9]["force"] == sent)
     for o in out[10:]:
         assert o["status"][0] == OFF and np.all(o["force"] == 0.0)
     assert out[-1]["status"][3] == pytest.approx(10 * T)
@@ -351,7 +357,7 @@ def test_disabled_supervisor_passes_anything(rest_force):
         make(enabled=False), 20, rest_force, lambda k: dict(q_hat=HOME + 1.0, saturated=np.ones(6))
     )
     assert first_trip(out) is None
-    assert all(np.all(o["force"] == rest_force) for o in out)
+    assert all(np.all(o["force"] == nominal(k, rest_force)["force"]) for k, o in enumerate(out))
 
 
 @pytest.mark.parametrize(

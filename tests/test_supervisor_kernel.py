@@ -96,7 +96,15 @@ def crafted(rest):
         "force_saturated": (dict(max_saturation_time=0.03), lambda k: dict(saturated=flags)),
         "cylinder_not_following": (
             {},
-            lambda k: dict(force=rest + np.array([0.0, 0.0, 0.0, 150.0, 0.0, 0.0])),
+            lambda k: dict(force=rest + np.array([0.0, 0.0, 0.0, 150.0, 0.0, 0.0]) + 1e-6 * k),
+        ),
+        "controller_output_invalid": (
+            {},
+            lambda k: dict(force=np.where(np.arange(6) == 1, math.nan, rest)),
+        ),
+        "force_chattering": (
+            dict(saturation_window=0.03),
+            lambda k: dict(saturated=flags * (k % 2)),
         ),
     }
 

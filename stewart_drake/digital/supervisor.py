@@ -23,10 +23,19 @@ runs the detectors of :data:`FAULTS` (in that order; the first that trips is rep
 ``tracking_envelope``       ``|q_hat - q_d|`` beyond ``tracking_envelope`` on an axis
 ``force_saturated``         a cylinder saturated for longer than ``max_saturation_time``
 ``cylinder_not_following``  the force a cylinder delivers, seen through the plate's
-                            motion, differs from the one sent by more than its
-                            breakaway friction + ``follow_force_margin`` (averaged over
-                            ``follow_time``, for half of ``follow_time`` in a row); that
-                            cylinder gets no force during the stop
+                            motion, differs from the one sent by more than the plant the
+                            supervisor allows for explains (the friction within
+                            ``friction_range`` of the controller's identified values, an
+                            unknown payload up to ``unknown_payload_mass``) +
+                            ``follow_force_margin`` (averaged over ``follow_time``, for
+                            half of ``follow_time`` in a row); that cylinder gets no force
+                            during the stop
+``controller_output_invalid``  the controller's force not finite (``max_invalid_outputs``
+                            samples in a row), or stale: bit-identical on every cylinder it
+                            does not saturate while its inputs change
+                            (``stale_output_samples`` in a row)
+``force_chattering``        a cylinder saturated on more than ``max_saturated_fraction``
+                            of its samples, averaged over ``saturation_window``
 ==========================  ==========================================================
 
 On the first fault the supervisor latches it and reacts (``reaction``; for
@@ -49,7 +58,10 @@ while it sends no force: forces off, or stopped) and ``status`` (4): ``[state, f
 leg (-1: none or not one leg), fault time (s, -1: none)]`` with the state and code numbering of
 :data:`STATES` and :data:`FAULTS` (code 0: no fault). Thresholds not set in the scenario
 are derived from the geometry, the cylinders and the encoders in :func:`supervisor_limits`
-(one source of truth; docs/supervisor.md gives the numbers).
+(one source of truth; docs/supervisor.md gives the numbers): the supervisor knows what the
+controller knows (the nominal geometry, the controller's identified friction, the legs'
+model of the nominal geometry), and allows for what the controller's model leaves out
+(``friction_range``, ``unknown_payload_mass``) rather than calling it a drive fault.
 """
 
 import math
@@ -67,6 +79,7 @@ from stewart_drake.digital.supervisor_kernel import (
     supervisor_detect,
     supervisor_force_residual,
     supervisor_normal_step,
+    supervisor_residual_band,
 )
 from stewart_drake.framework.errors import require
 from stewart_drake.framework.sampled import SAMPLE_PERIOD, SampledSystem
@@ -137,13 +150,33 @@ class SupervisorConfig:
     max_coast_time: float = 0.015  # s
     closure_residual: float = 1e-3  # m
     frozen_samples: int = 5
-    frozen_force_margin: float = 30.0  # N, over breakaway + static load
+    # N, over the highest breakaway allowed (friction_range) and the payload's half-width,
+    # beyond the resting load: a net 10 N moves a leg of 38 kg apparent mass by 12 encoder
+    # counts within frozen_samples (15 ms)
+    frozen_force_margin: float = 10.0
     tracking_envelope: list[float] = field(
         default_factory=lambda: [0.01, 0.01, 0.01, 0.05, 0.05, 0.05]
     )  # m, rad
     max_saturation_time: float = 0.1  # s
-    follow_force_margin: float = 30.0  # N, over breakaway, on the averaged force residual
+    follow_force_margin: float = 30.0  # N, over the band, on the averaged force residual
     follow_time: float = 0.06  # s
+    # What the controller's model leaves out, allowed for by the residual and frozen
+    # detectors (docs/supervisor.md): each cylinder's friction between these multiples of
+    # the controller's identified values (its feed-forward's friction: Coulomb, viscous,
+    # breakaway), and a payload the controller does not know, up to this mass with its
+    # centre of mass within unknown_payload_offset of the plate's axis and
+    # unknown_payload_height above it.
+    friction_range: list[float] = field(default_factory=lambda: [0.0, 1.25])
+    unknown_payload_mass: float = 0.0  # kg: none unless the scenario declares one
+    unknown_payload_offset: float = 0.03  # m
+    unknown_payload_height: float = 0.15  # m
+    # The controller's output: not finite, or stale (bit-identical while its inputs change)
+    max_invalid_outputs: int = 1  # samples
+    stale_output_samples: int = 2  # samples
+    # Chattering saturation: the saturated fraction of each cylinder's samples, averaged
+    # over saturation_window (exponentially)
+    saturation_window: float = 0.5  # s
+    max_saturated_fraction: float = 0.25
     hold_time: float = 0.5  # s
     hold_bandwidth: float = 5.0  # Hz
     lower_speed: float = 0.05  # m/s
@@ -165,6 +198,8 @@ class SupervisorConfig:
             ("max_invalid_samples", 1, 10),
             ("max_fk_failures", 1, 10),
             ("frozen_samples", 2, 10),
+            ("max_invalid_outputs", 1, 10),
+            ("stale_output_samples", 1, 10),
         ):
             value = getattr(self, name)
             require(
@@ -184,6 +219,11 @@ class SupervisorConfig:
             ("hold_bandwidth", 0.5, 20.0, "Hz"),
             ("lower_speed", 1e-3, 0.5, "m/s"),
             ("ramp_time", 0.003, 10.0, "s"),
+            ("unknown_payload_mass", 0.0, 200.0, "kg"),
+            ("unknown_payload_offset", 0.0, 0.2, "m"),
+            ("unknown_payload_height", 0.0, 0.5, "m"),
+            ("saturation_window", 0.006, 10.0, "s"),
+            ("max_saturated_fraction", 0.01, 1.0, ""),
         ):
             value = getattr(self, name)
             require(
@@ -195,6 +235,20 @@ class SupervisorConfig:
                 value,
                 f"[{lo:g}, {hi:g}] {unit}",
             )
+        band = self.friction_range
+        require(
+            isinstance(band, list)
+            and len(band) == 2
+            and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                for v in band
+            )
+            and 0.0 <= band[0] <= 1.0 <= band[1] <= 5.0,
+            f"{prefix}.friction_range",
+            band,
+            "[low, high] with 0 <= low <= 1 <= high <= 5 (multiples of the controller's "
+            "identified friction)",
+        )
         env = self.tracking_envelope
         require(
             isinstance(env, list)
@@ -222,9 +276,13 @@ class SupervisorLimits:
     max_acceleration: float  # m/s^2, a_max behind jump_limit
     leg_inertia: np.ndarray  # 6x6, the legs' task-space inertia at home
     leg_gravity: np.ndarray  # (6,), the legs' generalized weight at home
-    coulomb: np.ndarray  # N (6), nominal friction
+    coulomb: np.ndarray  # N (6), the controller's identified friction
     viscous: np.ndarray  # N s/m (6)
     sign_velocity: float  # m/s, smoothing of the nominal friction's sign
+    friction_range: tuple = (1.0, 1.0)  # the plant's friction / the identified, allowed
+    resting_load: np.ndarray = None  # N (6), plate, legs and half the payload at home
+    payload_centre: np.ndarray = None  # N (6), half the unknown payload's weight per leg
+    payload_half_width: np.ndarray = None  # N (6), the rest of it, either way
 
 
 def supervisor_limits(
@@ -260,6 +318,15 @@ def supervisor_limits(
       the leg-space inertia ``J^-T M J^-1`` and ``w = 2 pi hold_bandwidth``.
     * force residual: the legs' inertia and weight at home beside the plate's Eq. 1
       terms; the controller's nominal friction.
+    * what the controller's model leaves out (``config.friction_range``, the unknown
+      payload): an unknown payload of mass in ``[0, m]`` whose centre of mass is within
+      ``r = unknown_payload_offset + 0.1 unknown_payload_height`` of the plate's axis (the
+      height's lever at a 0.1 rad tilt) weighs on leg i between 0 and
+      ``m g (|A_iz| + r (|A_i,roll| + |A_i,pitch|))``, ``A = J^-T`` at home: the centre
+      ``m g A_iz / 2`` and the half-width ``m g (1.1 |A_iz| / 2 + r (...))`` (1.1: vertical
+      accelerations up to 0.1 g). The frozen detector's resting load: the plate's and the
+      legs' weight and the payload's centre; its threshold the highest breakaway allowed
+      plus the payload's half-width.
     """
     q = geometry.home_pose
     J = jacobian(geometry, q)
@@ -286,11 +353,19 @@ def supervisor_limits(
     if friction is None:
         friction = FrictionConfig()
     breakaway = friction.breakaway_ratio * friction.coulomb_array
+    A = np.linalg.inv(J.T)  # leg forces per task-space force, at home
+    mass = config.unknown_payload_mass
+    lever = config.unknown_payload_offset + 0.1 * config.unknown_payload_height
+    vertical = GRAVITY * A[:, 2]
+    tilting = GRAVITY * lever * (np.abs(A[:, 3]) + np.abs(A[:, 4]))
+    payload_centre = 0.5 * mass * vertical
+    payload_half = 0.5 * mass * 1.1 * np.abs(vertical) + mass * tilting
+    static = np.linalg.solve(J.T, plate.gravity(q))
     return SupervisorLimits(
         stroke=(geometry.stroke_min, geometry.stroke_max),
         stroke_margin=f_max / end_stop_stiffness + 2.0 * sensor_resolution,
         jump_limit=jump,
-        static_force=np.linalg.solve(J.T, plate.gravity(q)),
+        static_force=static,
         breakaway=np.asarray(breakaway, dtype=float),
         leg_mass=leg_mass,
         kp=leg_mass * w**2,
@@ -302,6 +377,10 @@ def supervisor_limits(
         coulomb=friction.coulomb_array.copy(),
         viscous=friction.viscous_array.copy(),
         sign_velocity=float(sign_velocity),
+        friction_range=tuple(float(v) for v in config.friction_range),
+        resting_load=static + A @ legs_gravity + payload_centre,
+        payload_centre=payload_centre,
+        payload_half_width=payload_half,
     )
 
 
@@ -357,12 +436,11 @@ class Supervisor(SampledSystem):
         q0 = geometry.home_pose if initial_pose is None else np.asarray(initial_pose, float)
         x0[_SLICES["q_est"]] = q0
         x0[_SLICES["q_hist"]] = np.tile(q0, PRIOR_DELAY)
-        self.declare_sampled_state(x0)
-        self.declare_sampled_outputs(SUPERVISOR_OUTPUTS)
         lim = self.limits
         self._lo = lim.stroke[0] - lim.stroke_margin
         self._hi = lim.stroke[1] + lim.stroke_margin
         self._plate = NominalPlateModel(geometry)
+        low, high = lim.friction_range
         self._parameters = SUPERVISOR_PARAMETERS.pack(
             max_invalid_samples=config.max_invalid_samples,
             stroke_low=self._lo,
@@ -377,18 +455,38 @@ class Supervisor(SampledSystem):
             follow_samples=max(1, int(round(0.5 * config.follow_time / period))),
             sign_velocity=lim.sign_velocity,
             plate_mass=self._plate.mass,
-            static_force=lim.static_force,
-            frozen_force=lim.breakaway + config.frozen_force_margin,
-            follow_force=lim.breakaway + config.follow_force_margin,
+            max_invalid_outputs=config.max_invalid_outputs,
+            stale_samples=config.stale_output_samples,
+            saturation_gain=1.0 - math.exp(-period / config.saturation_window),
+            max_saturated_fraction=config.max_saturated_fraction,
+            friction_centre=0.5 * (low + high),
+            friction_half_width=0.5 * (high - low),
+            friction_high=high,
+            resting_load=lim.resting_load,
+            frozen_force=high * lim.breakaway
+            + lim.payload_half_width
+            + config.frozen_force_margin,
+            follow_force=lim.payload_half_width + config.follow_force_margin,
             tracking_envelope=self._envelope,
             coulomb=lim.coulomb,
             viscous=lim.viscous,
+            breakaway=lim.breakaway,
+            payload_centre=lim.payload_centre,
             legs_inertia=lim.leg_inertia,
             legs_gravity=lim.leg_gravity,
             plate_inertia=self._plate.inertia,
             a=geometry.base_points,
             b=geometry.top_points,
         )
+        # the residual's band starts as it is at rest (no average has built up yet)
+        supervisor_residual_band(
+            np.zeros(6),
+            self._parameters,
+            x0[_SLICES["residual_shift"]],
+            x0[_SLICES["residual_band"]],
+        )
+        self.declare_sampled_state(x0)
+        self.declare_sampled_outputs(SUPERVISOR_OUTPUTS)
         self._kernel_ports = [
             self._ports[name]
             for name in (
@@ -436,13 +534,23 @@ class Supervisor(SampledSystem):
             out[:] = math.nan
         return out
 
-    def _detect(self, x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated):
+    def _detect(self, x, z, command, q_hat, qdot_hat, qddot_hat, fk, reference, saturated):
         """The detectors of one NORMAL sample, in place on the state ``x`` (and the
         estimate's history before them): ``(code, blamed)``, the first fault that trips
         (0: none) and the legs it blames (6 bools), by the compiled detectors."""
         blamed = np.zeros(6, dtype=np.bool_)
         code = supervisor_detect(
-            x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated, self._parameters, blamed
+            x,
+            z,
+            command,
+            q_hat,
+            qdot_hat,
+            qddot_hat,
+            fk,
+            reference,
+            saturated,
+            self._parameters,
+            blamed,
         )
         return code, blamed
 
@@ -602,6 +710,7 @@ class Supervisor(SampledSystem):
                 code, blamed = self._detect(
                     x,
                     z,
+                    command,
                     q_hat,
                     p["qdot_hat"].Eval(context),
                     p["qddot_hat"].Eval(context),

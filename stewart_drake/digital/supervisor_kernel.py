@@ -28,6 +28,8 @@ FAULTS = (
     "tracking_envelope",
     "force_saturated",
     "cylinder_not_following",
+    "controller_output_invalid",
+    "force_chattering",
 )
 #: Encoder faults: the leg concerned is treated as a bad encoder during the stop.
 ENCODER_FAULTS = FAULTS[:4]
@@ -40,7 +42,10 @@ PRIOR_DELAY = 10
 #: samples; per leg the last two readings, the run of finite ones, the counters of the
 #: detectors, the averaged force residual, the last force sent, the stop's bad encoders,
 #: dead cylinders, hold lengths, fitted and prior poses and last measurement; the
-#: estimate's history, newest first.
+#: estimate's history, newest first; then the controller's last force and the reference's
+#: last pose (a stale output), the runs of non-finite and stale outputs, the averaged
+#: saturated fraction per cylinder, and the averaged shift of the force residual to the
+#: middle of what the supervisor allows for and the averaged half-width of that band.
 SUPERVISOR_STATE = Layout(
     ("mode", 1),
     ("code", 1),
@@ -66,10 +71,21 @@ SUPERVISOR_STATE = Layout(
     ("q_prior", 6),
     ("m_prev", 6),
     ("q_hist", (PRIOR_DELAY, 6)),
+    ("command_prev", 6),
+    ("reference_prev", 6),
+    ("invalid_output", 1),
+    ("stale_output", 1),
+    ("saturated_fraction", 6),
+    ("residual_shift", 6),
+    ("residual_band", 6),
 )
 #: The detectors' constant parameters (:func:`.supervisor.supervisor_limits` and the
 #: configuration): scalars, per-leg thresholds, and the nominal model of the force residual
-#: (the legs' task-space inertia and weight at home, the plate's inertia, the points).
+#: (the legs' task-space inertia and weight at home, the plate's inertia, the points). The
+#: residual's band: the friction's centre, half-width and upper end as multiples of the
+#: controller's identified friction (``coulomb``, ``viscous``, ``breakaway``), and the
+#: centre of an unknown payload's weight on each leg (``follow_force`` holds its half-width
+#: with the margin).
 SUPERVISOR_PARAMETERS = Layout(
     ("max_invalid_samples", 1),
     ("stroke_low", 1),
@@ -84,12 +100,21 @@ SUPERVISOR_PARAMETERS = Layout(
     ("follow_samples", 1),
     ("sign_velocity", 1),
     ("plate_mass", 1),
-    ("static_force", 6),
+    ("max_invalid_outputs", 1),
+    ("stale_samples", 1),
+    ("saturation_gain", 1),
+    ("max_saturated_fraction", 1),
+    ("friction_centre", 1),
+    ("friction_half_width", 1),
+    ("friction_high", 1),
+    ("resting_load", 6),
     ("frozen_force", 6),
     ("follow_force", 6),
     ("tracking_envelope", 6),
     ("coulomb", 6),
     ("viscous", 6),
+    ("breakaway", 6),
+    ("payload_centre", 6),
     ("legs_inertia", (6, 6)),
     ("legs_gravity", 6),
     ("plate_inertia", (3, 3)),
@@ -119,7 +144,7 @@ def _supervisor_encoder_leg(x, z, i, p, trips):
     trips[1, i] = finite and (z[i] < p[_P.stroke_low] or z[i] > p[_P.stroke_high])
     second = abs(z[i] - 2.0 * x[z1 + i] + x[z2 + i])
     trips[2, i] = finite and x[run + i] >= 2.0 and second > p[_P.jump_limit]
-    pushing = abs(x[fp + i] - p[_P.static_force + i]) > p[_P.frozen_force + i]
+    pushing = abs(x[fp + i] - p[_P.resting_load + i]) > p[_P.frozen_force + i]
     same = finite and x[run + i] >= 1.0 and z[i] == x[z1 + i]
     x[frz + i] = x[frz + i] + 1.0 if (same and pushing) else 0.0
     trips[3, i] = x[frz + i] >= p[_P.frozen_samples]
@@ -178,15 +203,9 @@ def _supervisor_envelope(q_hat, reference, p):
 
 
 @njit
-def supervisor_force_residual(f, q, qdot, qddot, p, out):
-    """The leg forces sent minus those the plate's motion shows (N, into ``out``)::
-
-        r = f + f_fric0(J qdot) - J^-T [(M0 + M_legs) qddot + C0 qdot + G0 + G_legs]
-
-    (Eq. 1 with the nominal friction ``f_fric0 = -(Fc tanh(v / v_s) + b v)``, the
-    estimator's ``q, qdot, qddot``): about zero while every cylinder delivers its force, the
-    missing force of a cylinder that does not. Returns 1 when not finite (a singular or
-    NaN Jacobian), 0 otherwise."""
+def _residual(f, q, qdot, qddot, p, out, speeds):
+    """:func:`supervisor_force_residual` into ``out``, and the legs' speeds ``J qdot``
+    into ``speeds``; 1 when not finite."""
     leg_inertia = p[_P.legs_inertia : _PE.legs_inertia].reshape((6, 6))
     leg_gravity = p[_P.legs_gravity : _PE.legs_gravity]
     inertia = p[_P.plate_inertia : _PE.plate_inertia].reshape((3, 3))
@@ -209,6 +228,7 @@ def supervisor_force_residual(f, q, qdot, qddot, p, out):
         v = 0.0
         for j in range(6):
             v += J[i, j] * qdot[j]
+        speeds[i] = v
         friction = -(p[_P.coulomb + i] * math.tanh(v * inv_v) + p[_P.viscous + i] * v)
         out[i] = f[i] + friction - legs_force[i]
         if not math.isfinite(out[i]):
@@ -217,17 +237,57 @@ def supervisor_force_residual(f, q, qdot, qddot, p, out):
 
 
 @njit
+def supervisor_force_residual(f, q, qdot, qddot, p, out):
+    """The leg forces sent minus those the plate's motion shows (N, into ``out``)::
+
+        r = f + f_fric0(J qdot) - J^-T [(M0 + M_legs) qddot + C0 qdot + G0 + G_legs]
+
+    (Eq. 1 with the controller's identified friction ``f_fric0 = -(Fc tanh(v / v_s) + b
+    v)``, the estimator's ``q, qdot, qddot``): about zero while every cylinder delivers its
+    force, the missing force of a cylinder that does not. Returns 1 when not finite (a
+    singular or NaN Jacobian), 0 otherwise."""
+    return _residual(f, q, qdot, qddot, p, out, np.empty(6))
+
+
+@njit
+def supervisor_residual_band(speeds, p, shift, band):
+    """What the residual of :func:`supervisor_force_residual` leaves out, per leg at the
+    legs' ``speeds``: ``shift``, the residual's move to the middle of the plant the
+    supervisor allows for (friction ``friction_centre`` times the identified, half the
+    unknown payload's weight), and ``band``, the friction's half-width about it: the whole
+    static friction range at rest (``friction_high`` times the breakaway), sliding
+    ``friction_half_width`` times the Coulomb and viscous friction."""
+    inv_v = 1.0 / p[_P.sign_velocity]
+    centre, half, high = p[_P.friction_centre], p[_P.friction_half_width], p[_P.friction_high]
+    for i in range(6):
+        v = speeds[i]
+        t = abs(math.tanh(v * inv_v))
+        nominal = p[_P.coulomb + i] * t + p[_P.viscous + i] * abs(v)
+        friction = -(p[_P.coulomb + i] * math.tanh(v * inv_v) + p[_P.viscous + i] * v)
+        shift[i] = (centre - 1.0) * friction - p[_P.payload_centre + i]
+        band[i] = high * p[_P.breakaway + i] * (1.0 - t) + half * nominal
+
+
+@njit
 def _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, p, blamed):
-    """The averaged force residual and the cylinder-not-following detector (code 10)."""
+    """The averaged force residual and the cylinder-not-following detector (code 10): the
+    averaged residual, moved to the middle of the band, beyond the averaged band plus
+    ``follow_force`` (the payload's half-width and the margin)."""
     res, fol, fp = _S.residual, _S.follow, _S.f_prev
-    raw = np.empty(6)
-    if supervisor_force_residual(x[fp : fp + 6], q_hat, qdot_hat, qddot_hat, p, raw) == 0:
+    shift, band = _S.residual_shift, _S.residual_band
+    raw, speeds = np.empty(6), np.empty(6)
+    if _residual(x[fp : fp + 6], q_hat, qdot_hat, qddot_hat, p, raw, speeds) == 0:
         gain = p[_P.residual_gain]
+        moved, half = np.empty(6), np.empty(6)
+        supervisor_residual_band(speeds, p, moved, half)
         for i in range(6):
             x[res + i] += gain * (raw[i] - x[res + i])
+            x[shift + i] += gain * (moved[i] - x[shift + i])
+            x[band + i] += gain * (half[i] - x[band + i])
     code = 0
     for i in range(6):
-        x[fol + i] = x[fol + i] + 1.0 if abs(x[res + i]) > p[_P.follow_force + i] else 0.0
+        beyond = abs(x[res + i] + x[shift + i]) > x[band + i] + p[_P.follow_force + i]
+        x[fol + i] = x[fol + i] + 1.0 if beyond else 0.0
         blamed[i] = x[fol + i] >= p[_P.follow_samples]
         if blamed[i]:
             code = _CODE.cylinder_not_following
@@ -235,10 +295,60 @@ def _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, p, blamed):
 
 
 @njit
-def supervisor_detect(x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated, p, blamed):
+def _supervisor_output(x, command, changed, saturated, p, blamed):
+    """The controller's own output (code 11): not finite for ``max_invalid_outputs``
+    samples in a row, or stale, bit-identical on every cylinder it does not saturate while
+    the readings or the reference changed, for ``stale_samples`` samples in a row."""
+    cp = _S.command_prev
+    finite = max_abs(command) < math.inf
+    x[_S.invalid_output] = 0.0 if finite else x[_S.invalid_output] + 1.0
+    if x[_S.invalid_output] >= p[_P.max_invalid_outputs]:
+        for i in range(6):
+            blamed[i] = not math.isfinite(command[i])
+        return _CODE.controller_output_invalid
+    free, same = 0, True
+    for i in range(6):
+        if saturated[i] <= 0.5:
+            free += 1
+            same = same and command[i] == x[cp + i]
+        x[cp + i] = command[i]
+    stale = finite and changed and free > 0 and same
+    x[_S.stale_output] = x[_S.stale_output] + 1.0 if stale else 0.0
+    if x[_S.stale_output] >= p[_P.stale_samples]:
+        for i in range(6):
+            blamed[i] = True
+        return _CODE.controller_output_invalid
+    return 0
+
+
+@njit
+def _supervisor_chattering(x, saturated, p, blamed):
+    """Code 12: a cylinder's saturated fraction, averaged over ``saturation_window``,
+    above ``max_saturated_fraction`` (a saturation that comes and goes, which the
+    uninterrupted ``force_saturated`` never sees)."""
+    sf, gain = _S.saturated_fraction, p[_P.saturation_gain]
+    code = 0
+    for i in range(6):
+        flag = 1.0 if saturated[i] > 0.5 else 0.0
+        x[sf + i] += gain * (flag - x[sf + i])
+        blamed[i] = x[sf + i] > p[_P.max_saturated_fraction]
+        if blamed[i]:
+            code = _CODE.force_chattering
+    return code
+
+
+@njit
+def supervisor_detect(
+    x, z, command, q_hat, qdot_hat, qddot_hat, fk, reference, saturated, p, blamed
+):
     """One NORMAL sample of the supervisor's detectors, in place on its state ``x``
-    (and the last good poses' history before it).
+    (and the last good poses' history before it); ``command``: the controller's force.
     Returns the first fault code that trips (0: none) and sets ``blamed`` (6 bools)."""
+    changed = False  # the controller's inputs, before the encoders' history moves on
+    rp = _S.reference_prev
+    for i in range(6):
+        changed = changed or z[i] != x[_S.z1 + i] or reference[i] != x[rp + i]
+        x[rp + i] = reference[i]
     hist, size = _S.q_hist, _HIST_SIZE
     if max_abs(q_hat) < math.inf:
         for i in range(size - 1, 5, -1):
@@ -261,7 +371,13 @@ def supervisor_detect(x, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated
         code = _CODE.force_saturated if blamed[i] else code
     if code:
         return code
-    return _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, p, blamed)
+    code = _supervisor_follow(x, q_hat, qdot_hat, qddot_hat, p, blamed)
+    if code:
+        return code
+    code = _supervisor_output(x, command, changed, saturated, p, blamed)
+    if code:
+        return code
+    return _supervisor_chattering(x, saturated, p, blamed)
 
 
 @njit
@@ -279,7 +395,7 @@ def supervisor_normal_step(
     xn = out[n_y:]
     xn[_S.k] += 1.0
     code = supervisor_detect(
-        xn, z, q_hat, qdot_hat, qddot_hat, fk, reference, saturated, p, blamed
+        xn, z, command, q_hat, qdot_hat, qddot_hat, fk, reference, saturated, p, blamed
     )
     if code:
         return code

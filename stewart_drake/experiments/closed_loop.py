@@ -32,7 +32,6 @@ from stewart_drake.experiments.rig import Rig, build_rig
 from stewart_drake.experiments.scenarios import Scenario
 from stewart_drake.experiments.visualization import add_visualizer
 from stewart_drake.experiments.wiring import add_logger, aligned_logs
-from stewart_drake.hardware.task_model import task_model_of
 
 
 @dataclass
@@ -102,12 +101,13 @@ def build_closed_loop(scenario: Scenario, *, meshcat=None, controller=None) -> C
     traj = trajectory(scenario.command, scenario.geometry)
     q0 = traj.evaluate(0.0)[0]
     rig = build_rig(scenario, initial_pose=q0, live=meshcat is not None)
+    site = controller_site_for(scenario)  # what the controller knows, the supervisor too
     stack = build_controller_stack(
         scenario,
         initial_pose=q0,
         trajectory=traj,
-        site=controller_site_for(scenario),
-        supervisor_limits=supervisor_limits_for(scenario),
+        site=site,
+        supervisor_limits=supervisor_limits_for(scenario, site),
         controller=controller,
     )
     builder = DiagramBuilder()
@@ -169,13 +169,20 @@ def controller_site_for(scenario: Scenario) -> ControllerSite:
     return ControllerSite(scenario.geometry, offset=scenario.plant.sample_offset)
 
 
-def supervisor_limits_for(scenario: Scenario) -> SupervisorLimits:
+def supervisor_limits_for(
+    scenario: Scenario, site: ControllerSite | None = None
+) -> SupervisorLimits:
     """The supervisor's thresholds for ``scenario``
-    (:func:`~stewart_drake.digital.supervisor.supervisor_limits`): its nominal geometry,
-    encoders, end stops and the controller's nominal friction, and the legs' inertia and
-    weight at home from the plant's model of the nominal geometry."""
+    (:func:`~stewart_drake.digital.supervisor.supervisor_limits`), from what the controller
+    knows and nothing of the plant: the nominal geometry, encoders and end stops, the
+    controller's identified friction (its feed-forward's, enabled or not: the PID's too),
+    and the legs' inertia and weight at home from the model ``site`` offers the controller
+    (:func:`controller_site_for`: the nominal geometry's legs). What the controller's model
+    leaves out (the friction's range, an unknown payload) is the supervisor's
+    configuration's to allow for (docs/supervisor.md)."""
     g = scenario.geometry
-    legs_inertia, legs_gravity = task_model_of(g).legs_mass_and_gravity(g.home_pose)
+    site = controller_site_for(scenario) if site is None else site
+    legs_inertia, legs_gravity = site.legs_model()(g.home_pose)
     feed_forward = getattr(scenario.controller, "feed_forward", None)
     return supervisor_limits(
         g,

@@ -117,6 +117,7 @@ class UncertaintyConfig:
                 "geometry and the feed-forward stay nominal)",
             )
             elements(scenario, p.key, where)  # the key exists and holds numbers
+            _check_payload_bound(scenario, p, where)
             base = _without_uncertainty(scenario)
             for end in sorted(set(p.support)):
                 trial = copy.deepcopy(base)
@@ -129,6 +130,24 @@ class UncertaintyConfig:
                         f"uncertainty key {p.key!r} ({where}): a draw of {end:g} makes the "
                         f"scenario invalid: {error}"
                     ) from None
+
+
+def _check_payload_bound(scenario, p: UncertainParameter, where: str) -> None:
+    """A payload the study may put on the plate must be within what the supervisor is
+    told the plate may carry unmodelled (docs/supervisor.md), or the heavier samples'
+    weight would be taken for a drive fault."""
+    if p.key != "plant.payload_mass" or not scenario.supervisor.enabled:
+        return
+    base = scenario.plant.payload_mass
+    high = max({"set": v, "add": base + v, "scale": base * v}[p.apply] for v in p.support)
+    bound = scenario.supervisor.unknown_payload_mass
+    require(
+        high <= bound + 1e-9,
+        f"{where} (plant.payload_mass up to {high:g} kg)",
+        p.key,
+        f"payloads within supervisor.unknown_payload_mass = {bound:g} kg (raise it to "
+        f"{high:g}: the supervisor allows for an unknown payload only up to that mass)",
+    )
 
 
 def _without_uncertainty(scenario):
