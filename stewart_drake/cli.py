@@ -607,6 +607,24 @@ def cmd_calibrate(args) -> int:
 
 
 # ------------------------------------------------------------------------------------------
+def cmd_false_alarms(args) -> int:
+    from stewart_drake.analysis.false_alarms import (
+        DURATION,
+        false_alarm_matrix,
+        table,
+        write_report,
+    )
+
+    rows = false_alarm_matrix(
+        duration=args.duration or DURATION, workers=args.workers, scenarios=args.scenarios
+    )
+    total = write_report(rows, args.out)
+    print(table(rows))
+    print(", ".join(f"{k} {v}" for k, v in total.items()))
+    print(f"report: {Path(args.out) / 'false_alarms.json'}")
+    return 0 if total["false_alarms"] == 0 and total["other_status"] == 0 else 1
+
+
 def cmd_study(args) -> int:
     from stewart_drake.studies import load_study, run_study
     from stewart_drake.studies.run import default_out_dir, write_sample_files
@@ -995,6 +1013,23 @@ def build_parser() -> argparse.ArgumentParser:
     _add_controller(p)
     _add_set(p)
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser(
+        "false-alarms",
+        help="the supervisor's false-alarm matrix: library x controllers x friction x payload",
+        description="Every scenario of the library under RNTC, NCFFC, PIDFFC and PID, on "
+        "plants with the friction as identified, off (plant and feed-forward), off in the "
+        "plant only, or +-25 %, without a payload or with an unknown 12 kg one, on the Dask "
+        "runner: the faults the supervisor raised and whether each is a true alarm "
+        "(docs/supervisor.md). Exit 1 on a false alarm.",
+    )
+    p.add_argument("--out", metavar="DIR", default="results/false_alarms", help="report folder")
+    p.add_argument("--workers", type=_count, metavar="N", help="LocalCluster workers")
+    p.add_argument("--duration", type=_positive, metavar="S", help="run length, s (default: 2)")
+    p.add_argument(
+        "--scenarios", nargs="+", metavar="NAME", help="library scenarios (default: all)"
+    )
+    p.set_defaults(func=cmd_false_alarms)
 
     p = sub.add_parser(
         "validate",
