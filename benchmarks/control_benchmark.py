@@ -45,6 +45,7 @@ from stewart_drake.digital.controllers import make_controller
 from stewart_drake.digital.estimator import PoseEstimator
 from stewart_drake.digital.gains import PAPER_CONTROLLERS, ControllerConfig
 from stewart_drake.experiments.closed_loop import build_closed_loop
+from stewart_drake.experiments.numerics import NonFiniteMonitor
 from stewart_drake.experiments.runner import (
     PROGRESS_INTERVAL,
     _divergence_monitor,
@@ -137,6 +138,7 @@ def closed_loop_run(
         simulator.set_monitor(monitor)
         advance = simulator.AdvanceTo
     else:
+        NonFiniteMonitor(loop, []).attach(simulator)  # as run_scenario: one sum per step
 
         def advance(t):
             advance_monitored(simulator, t, monitor)

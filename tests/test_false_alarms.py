@@ -49,11 +49,23 @@ def test_cells_that_share_a_run_run_identically():
 
 
 def test_the_matrix_covers_every_cell():
-    groups = matrix_cells()
+    """Every cell of three scenarios (the whole library's 360 take a minute to key): the
+    estimator check shares the four-axis runs, the legs-model experiment its PID ones."""
+    names = ["four_axis", "estimator_check", "four_axis_legs_model"]
+    assert set(names) <= set(paper_scenarios())
+    groups = matrix_cells(scenarios=names)
     cells = [c for group in groups.values() for c in group]
-    expected = len(paper_scenarios()) * len(PAPER_CONTROLLERS) * len(FRICTION_CASES)
-    assert len(cells) == expected * len(PAYLOADS)
-    assert len(groups) < len(cells) / 2  # the library's checks share the experiments' runs
+    per_scenario = len(PAPER_CONTROLLERS) * len(FRICTION_CASES) * len(PAYLOADS)
+    assert len(cells) == len(names) * per_scenario
+    assert {(c.scenario_name, c.controller, c.friction, c.payload) for c in cells} == {
+        (n, k, f, p)
+        for n in names
+        for k in PAPER_CONTROLLERS
+        for f in FRICTION_CASES
+        for p in PAYLOADS
+    }
+    # four_axis' cells, the estimator check's again, the legs-model's RNTC/NCFFC ones
+    assert len(groups) == per_scenario + per_scenario // 2
 
 
 #: One cell per kind of the library's checks, 2 s each (the whole matrix, 360 cells, runs

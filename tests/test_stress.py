@@ -17,7 +17,7 @@ from stewart_drake.hardware.faults import FaultConfig
 
 #: The dropout's first sample is the one at START; encoder_not_finite needs
 #: max_invalid_samples (3) of them.
-START, DURATION = 0.5, 1.5
+START, DURATION = 0.5, 1.2
 FRICTION_MODES = ("identified", "none", "viscous only")
 
 
@@ -43,8 +43,10 @@ def stress_scenario(friction: str, controller: str):
 def test_forces_off_ends_at_rest_with_a_true_status(friction, controller):
     result = run_scenario(stress_scenario(friction, controller))
     logs, summary = result.logs, result.summary
-    # nothing but the injected dropout itself is non-finite
-    assert [k for k, v in logs.items() if not np.isfinite(v).all()] == ["encoder_readings"]
+    # nothing but the injected dropout and the estimator's report on it is non-finite
+    non_finite = {k for k, v in logs.items() if not np.isfinite(v).all()}
+    assert non_finite <= {"encoder_readings", "fk_status"}, non_finite
+    assert "encoder_readings" in non_finite
     status = logs["supervisor_status"]
     tripped = np.flatnonzero(status[:, 0] != 0)
     assert result.status == "faulted" and len(tripped)  # the status says what happened
