@@ -46,6 +46,7 @@ from stewart_drake.digital.controllers import (  # noqa: E402
 )
 from stewart_drake.digital.estimator import PoseEstimator  # noqa: E402
 from stewart_drake.framework.sampled import SampledSystem  # noqa: E402
+from stewart_drake.hardware.force_elements import LAW_INPUTS  # noqa: E402
 from stewart_drake.hardware.sensors import RateGyro  # noqa: E402
 from stewart_drake.hardware.truth import PlatformTruth  # noqa: E402
 from stewart_drake.mechanism.rotations import body_angular_velocity  # noqa: E402
@@ -162,6 +163,8 @@ def _force_element_with_scatter(name, *args, **kwargs):
     scatter = builder.AddNamedSystem("scatter_forces", MatrixGain(np.eye(size)))
     builder.Connect(element.get_output_port(0), scatter.get_input_port())
     builder.ExportInput(element.get_input_port(0), "plant_state")
+    if element.HasInputPort(LAW_INPUTS):  # the holding brakes' command (released: zero)
+        builder.ExportInput(element.GetInputPort(LAW_INPUTS), LAW_INPUTS)
     builder.ExportOutput(scatter.get_output_port(), "generalized_force")
     diagram = builder.Build()
     diagram.set_name(name)

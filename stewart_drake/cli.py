@@ -615,9 +615,21 @@ def cmd_false_alarms(args) -> int:
         write_report,
     )
 
+    bar = [None]
+
+    def progress(done, total):
+        if bar[0] is None:
+            bar[0] = ProgressBar(total, "false-alarm matrix")
+        bar[0].update(done, count=f"{done}/{total} runs")
+
     rows = false_alarm_matrix(
-        duration=args.duration or DURATION, workers=args.workers, scenarios=args.scenarios
+        duration=args.duration or DURATION,
+        workers=args.workers,
+        scenarios=args.scenarios,
+        progress=progress,
     )
+    if bar[0] is not None:
+        bar[0].close()
     total = write_report(rows, args.out)
     print(table(rows))
     print(", ".join(f"{k} {v}" for k, v in total.items()))

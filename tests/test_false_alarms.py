@@ -28,6 +28,7 @@ from stewart_drake.experiments.scenarios import (
 )
 
 
+@pytest.mark.slow
 def test_cells_that_share_a_run_run_identically():
     """The matrix runs one scenario per group of cells: two library scenarios that differ
     by name only (the estimator check is the four-axis experiment) give the same logs,
@@ -48,6 +49,7 @@ def test_cells_that_share_a_run_run_identically():
     assert behaviour_key(ra) != behaviour_key(rb)
 
 
+@pytest.mark.slow
 def test_the_matrix_covers_every_cell():
     """Every cell of three scenarios (the whole library's 360 take a minute to key): the
     estimator check shares the four-axis runs, the legs-model experiment its PID ones."""

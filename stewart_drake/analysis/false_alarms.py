@@ -161,18 +161,26 @@ def run_cell(text: str, stop: StopRequest | None = None) -> dict | None:
     return row
 
 
-def false_alarm_matrix(duration: float = DURATION, workers: int | None = None, scenarios=None):
+def false_alarm_matrix(
+    duration: float = DURATION, workers: int | None = None, scenarios=None, progress=None
+):
     """Run the matrix on a LocalCluster of ``workers``; returns one row per cell (the cell's
-    fields and its group's verdict)."""
+    fields and its group's verdict). ``progress(done, total)``: called as runs finish."""
     groups = matrix_cells(duration, scenarios)
     verdicts: dict[str, dict] = {}
+
+    def report():
+        if progress is not None:
+            progress(len(verdicts), len(groups))
 
     def done(args, row):
         if row is not None:
             verdicts[args[0]] = row
+        report()
 
     def failed(args, error):
         verdicts[args[0]] = {"status": "failed", "fault": None, "message": repr(error)}
+        report()
 
     tasks = [(key, (key, dump_scenario(cells[0].scenario))) for key, cells in groups.items()]
     with dask_client(workers=workers) as client:
