@@ -80,7 +80,7 @@ def unpowered(geometry, engaged: float, duration: float = 0.3):
 
 def test_the_brakes_hold_the_unpowered_frictionless_platform(geometry):
     """Forces zero, no friction: engaged, each leg sinks by its share of the weight over
-    the brake's stiffness (the static balance's force / 1e7 N/m, micrometres) and stops;
+    the brake's stiffness (micrometres) and stops;
     released, the platform falls."""
     t, held, balance = unpowered(geometry, 1.0)
     sink = held[0] - held[-1]

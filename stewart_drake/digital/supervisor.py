@@ -227,37 +227,39 @@ class SupervisorConfig:
         ):
             value = getattr(self, name)
             require(
-                isinstance(value, (int, float))
-                and not isinstance(value, bool)
-                and math.isfinite(value)
-                and lo <= value <= hi,
+                _real(value) and lo <= value <= hi,
                 f"{prefix}.{name}",
                 value,
                 f"[{lo:g}, {hi:g}] {unit}",
             )
-        band = self.friction_range
-        require(
-            isinstance(band, list)
-            and len(band) == 2
-            and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                for v in band
-            )
-            and 0.0 <= band[0] <= 1.0 <= band[1] <= 5.0,
-            f"{prefix}.friction_range",
-            band,
-            "[low, high] with 0 <= low <= 1 <= high <= 5 (multiples of the controller's "
-            "identified friction)",
-        )
-        env = self.tracking_envelope
-        require(
-            isinstance(env, list)
-            and len(env) == 6
-            and all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in env),
-            f"{prefix}.tracking_envelope",
-            env,
-            "6 positive numbers [m, m, m, rad, rad, rad]",
-        )
+        _check_lists(self, prefix)
+
+
+def _real(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_lists(config: SupervisorConfig, prefix: str) -> None:
+    """The list fields of :class:`SupervisorConfig`: ``friction_range``,
+    ``tracking_envelope``."""
+    band = config.friction_range
+    require(
+        isinstance(band, list)
+        and len(band) == 2
+        and all(_real(v) for v in band)
+        and 0.0 <= band[0] <= 1.0 <= band[1] <= 5.0,
+        f"{prefix}.friction_range",
+        band,
+        "[low, high] with 0 <= low <= 1 <= high <= 5 (multiples of the controller's "
+        "identified friction)",
+    )
+    env = config.tracking_envelope
+    require(
+        isinstance(env, list) and len(env) == 6 and all(_real(v) and v > 0 for v in env),
+        f"{prefix}.tracking_envelope",
+        env,
+        "6 positive numbers [m, m, m, rad, rad, rad]",
+    )
 
 
 @dataclass

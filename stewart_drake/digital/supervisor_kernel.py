@@ -338,23 +338,37 @@ def _supervisor_chattering(x, saturated, p, blamed):
 
 
 @njit
-def supervisor_detect(
-    x, z, command, q_hat, qdot_hat, qddot_hat, fk, reference, saturated, p, blamed
-):
-    """One NORMAL sample of the supervisor's detectors, in place on its state ``x``
-    (and the last good poses' history before it); ``command``: the controller's force.
-    Returns the first fault code that trips (0: none) and sets ``blamed`` (6 bools)."""
-    changed = False  # the controller's inputs, before the encoders' history moves on
+def _inputs_changed(x, z, reference):
+    """Whether the controller's inputs (the readings, the reference pose) changed since the
+    last sample; keeps the reference pose for the next."""
+    changed = False
     rp = _S.reference_prev
     for i in range(6):
         changed = changed or z[i] != x[_S.z1 + i] or reference[i] != x[rp + i]
         x[rp + i] = reference[i]
+    return changed
+
+
+@njit
+def _push_history(x, q_hat):
+    """A finite estimate onto the last good poses' history, newest first."""
     hist, size = _S.q_hist, _HIST_SIZE
     if max_abs(q_hat) < math.inf:
         for i in range(size - 1, 5, -1):
             x[hist + i] = x[hist + i - 6]
         for i in range(6):
             x[hist + i] = q_hat[i]
+
+
+@njit
+def supervisor_detect(
+    x, z, command, q_hat, qdot_hat, qddot_hat, fk, reference, saturated, p, blamed
+):
+    """One NORMAL sample of the supervisor's detectors, in place on its state ``x``
+    (and the last good poses' history before it); ``command``: the controller's force.
+    Returns the first fault code that trips (0: none) and sets ``blamed`` (6 bools)."""
+    changed = _inputs_changed(x, z, reference)  # before the encoders' history moves on
+    _push_history(x, q_hat)
     trips = np.zeros((4, 6), dtype=np.bool_)
     code = _supervisor_encoders(x, z, p, trips)
     if code:

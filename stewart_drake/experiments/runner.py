@@ -175,22 +175,10 @@ def _build(scenario, meshcat, controller):
     return scenario, loop, simulator, context, plan
 
 
-def _run(scenario, out_dir, meshcat, progress, html_replay, controller) -> RunResult:
-    live = meshcat is not None
-    html_replay = html_replay or live  # a live run keeps its recording
-    if html_replay and not live:
-        scenario.validate()  # a bad scenario starts no server
-        meshcat = start_meshcat(verbose=False)
-    scenario, loop, simulator, context, plan = _build(scenario, meshcat, controller)
-    margins = scenario_margins(scenario)  # the command's, before it runs (docs/workspace.md)
-    tripped = []
-    monitor = _divergence_monitor(loop, tripped)
-    non_finite = NonFiniteMonitor(loop, tripped)
-    non_finite.attach(simulator)
-    if html_replay:
-        start_recording(loop.visualizer, live=live)
+def _simulate(scenario, simulator, context, monitor, tripped, progress) -> tuple[str, str]:
+    """Advance the run to its end in progress chunks: ``(status, message)``, the run's
+    status if nothing else (the supervisor, the bounds) changes it."""
     status, message = "completed", ""
-    start = time.perf_counter()
     try:
         simulator.Initialize()
         t, chunks = 0.0, 0
@@ -211,6 +199,25 @@ def _run(scenario, out_dir, meshcat, progress, html_replay, controller) -> RunRe
             if tripped
             else f"{type(error).__name__} at t = {context.get_time():.4g} s: {text}"
         )
+    return status, message
+
+
+def _run(scenario, out_dir, meshcat, progress, html_replay, controller) -> RunResult:
+    live = meshcat is not None
+    html_replay = html_replay or live  # a live run keeps its recording
+    if html_replay and not live:
+        scenario.validate()  # a bad scenario starts no server
+        meshcat = start_meshcat(verbose=False)
+    scenario, loop, simulator, context, plan = _build(scenario, meshcat, controller)
+    margins = scenario_margins(scenario)  # the command's, before it runs (docs/workspace.md)
+    tripped = []
+    monitor = _divergence_monitor(loop, tripped)
+    non_finite = NonFiniteMonitor(loop, tripped)
+    non_finite.attach(simulator)
+    if html_replay:
+        start_recording(loop.visualizer, live=live)
+    start = time.perf_counter()
+    status, message = _simulate(scenario, simulator, context, monitor, tripped, progress)
     with signals_deferred():  # a second Ctrl-C waits until the results are saved
         wall = time.perf_counter() - start
         logs = loop.logs(context)

@@ -39,8 +39,11 @@ class BrakeConfig:
 
     enabled: bool = True
     holding_force: float = 2670.0  # N along the leg: sized for the cylinder's rated force
-    stiffness: float = 1e7  # N/m, the brake and the screw while it holds
-    damping: float = 6.9e3  # N s/m: damping ratio 0.5 with the rod and rotor (4.75 kg)
+    # N/m, the brake, coupling and screw while it holds: the rod and rotor (4.75 kg) on it
+    # at 918 rad/s, which the discrete plant's explicit laws take at steps up to 1.35 ms
+    # (plant.discrete_time_step = 1 ms included; hardware/integration.py)
+    stiffness: float = 4e6
+    damping: float = 4.36e3  # N s/m: damping ratio 0.5 with the rod and rotor
     release_rate: float = 2000.0  # 1/s, also the cap of the sliding relaxation rate
 
     def __post_init__(self):
