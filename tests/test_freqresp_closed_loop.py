@@ -44,8 +44,8 @@ def test_the_plate_wrench_input_exists_only_when_asked_for():
     scenario = load_scenario(text="{}")
     q0 = scenario.geometry.home_pose
     plain, with_wrench = (build_rig(scenario, initial_pose=q0, plate_wrench=w) for w in (0, 1))
-    assert input_names(plain.diagram) == {"force_command"}
-    assert input_names(with_wrench.diagram) == {"force_command", "plate_wrench"}
+    assert "force_command" in input_names(plain.diagram)
+    assert input_names(with_wrench.diagram) - input_names(plain.diagram) == {"plate_wrench"}
     assert system_names(with_wrench.diagram) - system_names(plain.diagram) == {"plate_wrench"}
     assert system_names(plain.diagram) <= system_names(with_wrench.diagram)
     assert input_names(build_closed_loop(scenario).diagram) == set()
@@ -98,6 +98,8 @@ def test_a_plate_wrench_accelerates_the_plate_as_newton_euler_says():
     plant_context = plant.GetMyMutableContextFromRoot(context)
     force = rig.platform.static_balance(plant_context, q0)
     rig.diagram.GetInputPort("force_command").FixValue(context, force)
+    if rig.diagram.HasInputPort("brake_command"):
+        rig.diagram.GetInputPort("brake_command").FixValue(context, [0.0])  # released
 
     def acceleration(wrench):
         rig.diagram.GetInputPort("plate_wrench").FixValue(context, np.asarray(wrench))

@@ -125,21 +125,16 @@ EXPECTED = {
     ),
 }
 
-#: The README's example with friction off and a larger robust term r0 ends in a false
-#: supervisor fault and NaN: at about 0.96 s the supervisor calls a cylinder "not following
-#: its force" (its model of the force a cylinder needs includes the cylinders' friction,
-#: which the frictionless plant no longer has), turns the forces off, and the plate falls
-#: until the plant's state is NaN (about 1.8 s). Run as shown (5 s): shortened to 0.3 s it
-#: would end before the fault.
+#: The README's example with friction off and a larger robust term r0 runs as shown (5 s):
+#: the supervisor's friction model is the controller's feed-forward friction with its band
+#: (docs/supervisor.md), so the frictionless plant's free motion raises no fault over the
+#: whole command, and the plant's state stays finite (docs/integration.md).
 FRICTIONLESS = (
     "stewart-drake simulate four_axis --set plant.friction.enabled=false "
     "--set controller.robust.r0=5"
 )
-KNOWN_TO_FAIL = {
-    FRICTIONLESS: "the supervisor's friction model expects force a frictionless plant "
-    "(plant.friction.enabled=false) does not need: it reads the free motion as a cylinder "
-    "not following its force at ~0.96 s, turns the forces off and the state becomes NaN",
-}
+#: Commands that do not yet end as the README says, each with the reason (none now).
+KNOWN_TO_FAIL: dict[str, str] = {}
 AS_SHOWN = {FRICTIONLESS}
 #: Cheap commands (no simulation; export's run of 0.3 s once): the quick loop runs them.
 QUICK = {"validate", "export", "trajectory"}

@@ -14,6 +14,9 @@ port                   what
                        external wrench on the plate, ``[fx, fy, fz, tx, ty, tz]`` in the
                        world frame at the plate's origin
                        (:mod:`stewart_drake.hardware.plate_wrench`)
+``brake_command``      input, 1: the cylinders' holding brakes, 0 released, 1 engaged
+                       (:mod:`stewart_drake.hardware.brakes`; absent when
+                       ``plant.brakes.enabled`` is false)
 ``measured_lengths``   output, 6, m: the encoders as the controller reads them (faults in)
 ``angular_velocity``   output, 3, rad/s: the rate gyro
 ``query_object``       output: SceneGraph's query object, for a ``MeshcatVisualizer``
@@ -45,6 +48,7 @@ from stewart_drake.mechanism.kinematics import inverse_kinematics
 #: The rig's ports a controller uses (the rest are for logging).
 FORCE_COMMAND = "force_command"
 PLATE_WRENCH = "plate_wrench"
+BRAKE_COMMAND = "brake_command"
 MEASURED_LENGTHS = "measured_lengths"
 ANGULAR_VELOCITY = "angular_velocity"
 QUERY_OBJECT = "query_object"
@@ -102,7 +106,11 @@ def build_rig(
     offset = scenario.plant.sample_offset
     builder = DiagramBuilder()
     router = OutputRouter(builder)
-    platform = add_stewart_platform(builder, scenario.plant_geometry, scenario.plant)
+    platform = add_stewart_platform(
+        builder, scenario.plant_geometry, scenario.plant, brake_input=True
+    )
+    if platform.brake_input is not None:
+        builder.ExportInput(platform.brake_input, BRAKE_COMMAND)
     sensor = builder.AddNamedSystem(
         "length_sensor",
         LengthSensor(
