@@ -147,7 +147,9 @@ def test_analysis_predicts_friction_off_unstable_and_small_kd_quiet(analysis):
         plant_config=PlantConfig(friction=FrictionConfig(enabled=False)), amplitudes=[1e-5]
     )
     assert off.sliding.radius > 1.03
-    grown = hold(REFERENCE, "plant: {friction: {enabled: false}}")
+    # the supervisor would stop the growing oscillation as force_chattering (a true alarm,
+    # docs/supervisor.md): off here, to measure the open loop's growth
+    grown = hold(REFERENCE, "plant: {friction: {enabled: false}}\nsupervisor: {enabled: false}")
     assert np.mean(grown.force_rms) > 1000.0
     assert grown.frequency_hz == pytest.approx(off.sliding.frequency_hz, rel=0.05)
     low = analyse_hold(pid=JointPidGains(kd=10.0), amplitudes=[1e-5])

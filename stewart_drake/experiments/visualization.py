@@ -4,7 +4,7 @@ Drake's ``MeshcatVisualizer`` draws the model's illustration geometry (docs/pape
 simulated plant"; ``models/stewart_platform.sdf``) from the SceneGraph. A replay is Meshcat's own
 animation recording, published into the scene and exported by ``Meshcat.StaticHtml()``: one HTML
 file with the three.js viewer inlined, which opens in a browser with no server and no network
-(about 2.2 MB of viewer plus about 80 kB per simulated second at 30 frames/s).
+(about 2.2 MB of viewer plus about 90 kB per simulated second at 33 frames/s).
 
 Typical use::
 
@@ -28,12 +28,15 @@ from pydrake.systems.framework import DiagramBuilder
 from stewart_drake.framework.sampled import SAMPLE_PERIOD
 from stewart_drake.hardware.plant import add_stewart_platform
 
-#: Frames per second of the visualizer, hence of a replay's animation: one frame every 11
-#: samples of 3 ms (33 ms, 30.3 frames/s), so that the visualizer's publish events fall on
+#: Frames per second of the visualizer, hence of a replay's animation: one frame every 10
+#: samples of 3 ms (30 ms, 33.3 frames/s), so that the visualizer's publish events fall on
 #: the 3 ms grid and therefore on the integrator's (docs/integration.md: an event between
-#: two steps cuts them short). About 30 frames/s keeps a 5 s run's HTML near 2.6 MB and
-#: still moves smoothly at the paper's 0.5-1 Hz commands.
-REPLAY_FPS = 1.0 / (11 * SAMPLE_PERIOD)
+#: two steps cuts them short). Ten samples, not eleven: Drake numbers a recording's frames
+#: floor(t * fps), and k * 0.033 s * (1 / 0.033 s) falls just below k for one k in eight
+#: (a frame overwritten by the next pose), k * 0.030 s * (1 / 0.030 s) for none in the
+#: first 20,000. About 33 frames/s keeps a 5 s run's HTML near 2.8 MB and still moves
+#: smoothly at the paper's 0.5-1 Hz commands.
+REPLAY_FPS = 1.0 / (10 * SAMPLE_PERIOD)
 
 #: Default camera (m, Drake's z-up world): front-right of the platform and above it,
 #: looking at the middle of the legs. The platform is about 0.5 m tall, 0.56 m across.
