@@ -51,6 +51,8 @@ SHORTER = {
     "reproduce": {"--duration": "0.3", "--metrics-start": "0.1", "--jobs": "2"},
     "study": {"--samples": "1"},
     "calibrate": {"--poses": "8"},
+    # one scenario of the library's nine: its 40 cells (the whole matrix is 360)
+    "false-alarms": {"--scenarios": "four_axis"},
     "freqresp": {
         "--axes": "z",
         "--controllers": "RNTC",
