@@ -5,6 +5,7 @@ refused before any run."""
 
 from __future__ import annotations
 
+import argparse
 import copy
 import csv
 import json
@@ -252,3 +253,27 @@ def test_freqresp_help(capsys):
     assert stop.value.code == 0
     text = capsys.readouterr().out
     assert "usage: stewart-drake freqresp" in text and "docs/frequency_response.md" in text
+
+
+def test_the_help_states_the_excitation_plans_defaults():
+    """``freqresp --help`` names its defaults in words (the CLI does not import the runs'
+    module to build its parser); they are the excitation plan's, so a default changed in
+    one place and not the other fails here."""
+    from stewart_drake.analysis.frequency_response_runs import ExcitationPlan
+    from stewart_drake.cli import build_parser
+
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    helps = {a.dest: a.help for a in sub.choices["freqresp"]._actions}
+    plan = ExcitationPlan()
+    stated = {
+        "band": f"{plan.band[0]:g}-{plan.band[1]:g}",
+        "amplitude": f"{plan.amplitude[0]:g},{plan.amplitude[1]:g}",
+        "wrench_amplitude": f"{plan.wrench_amplitude[0]:g},{plan.wrench_amplitude[1]:g}",
+        "lines": f"({plan.lines})",
+        "period": f"(default {plan.period:g})",
+        "realizations": f"(default {plan.realizations})",
+        "coherence": f"(default {plan.coherence_threshold:g})",
+    }
+    for dest, text in stated.items():
+        assert text in helps[dest], (dest, text, helps[dest])
