@@ -52,6 +52,7 @@ from stewart_drake.digital.trajectories import SI_PER_UNIT, Multisine, Offset, T
 from stewart_drake.experiments.batch import StopRequest, dask_client, run_tasks
 from stewart_drake.experiments.closed_loop import build_closed_loop
 from stewart_drake.experiments.controller_registry import with_controller
+from stewart_drake.experiments.numerics import NonFiniteMonitor
 from stewart_drake.experiments.rig import PLATE_WRENCH
 from stewart_drake.experiments.runner import PROGRESS_INTERVAL, supervisor_tripped
 from stewart_drake.experiments.scenarios import Scenario, dump_scenario, load_scenario
@@ -450,6 +451,8 @@ def simulate_task(scenario: Scenario, wrench=(), progress=None):
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
     loop.initialize(context)
+    non_finite = NonFiniteMonitor(loop)  # a non-finite state ends the run at its step
+    non_finite.attach(simulator)
     status, message = "completed", ""
     try:
         simulator.Initialize()
@@ -466,14 +469,13 @@ def simulate_task(scenario: Scenario, wrench=(), progress=None):
         status = "failed"
         message = f"{type(error).__name__} at t = {context.get_time():.4g} s: {error}"
     logs = loop.logs(context)
-    if status == "completed":
-        if not np.all(np.isfinite(logs["pose"])):
-            status, message = "diverged", "the pose became NaN"
-        elif supervisor_tripped(
-            loop.supervisor.get_state(loop.supervisor.GetMyContextFromRoot(context))
-        ):
-            status = "faulted"
-            message = "the supervisor stopped the platform (docs/supervisor.md)"
+    if non_finite.report is not None:
+        status, message = "diverged", non_finite.report["message"]
+    elif status == "completed" and supervisor_tripped(
+        loop.supervisor.get_state(loop.supervisor.GetMyContextFromRoot(context))
+    ):
+        status = "faulted"
+        message = "the supervisor stopped the platform (docs/supervisor.md)"
     return logs, status, message
 
 

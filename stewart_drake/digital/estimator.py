@@ -28,7 +28,7 @@ from stewart_drake.digital.estimator_kernel import (
     estimator_step,
 )
 from stewart_drake.digital.tracker import AlphaBetaGammaTracker, TrackerConfig
-from stewart_drake.framework.errors import require
+from stewart_drake.framework.errors import require, require_vector
 from stewart_drake.framework.sampled import SAMPLE_PERIOD, SampledSystem
 from stewart_drake.mechanism.geometry import PlatformGeometry
 from stewart_drake.mechanism.kinematics import inverse_kinematics
@@ -52,19 +52,12 @@ class EncoderCalibration:
     scale_errors: list[float] = field(default_factory=lambda: [0.0] * 6)  # relative
 
     def validate(self, prefix: str = "estimator.encoder_calibration") -> None:
+        legs = tuple(f"leg {i}" for i in range(6))
         for name, limit, unit in (
-            ("zero_offsets", MAX_ENCODER_OFFSET, " m"),
-            ("scale_errors", MAX_ENCODER_SCALE_ERROR, ""),
+            ("zero_offsets", MAX_ENCODER_OFFSET, "m"),
+            ("scale_errors", MAX_ENCODER_SCALE_ERROR, "relative"),
         ):
-            values = getattr(self, name)
-            require(len(values) == 6, f"{prefix}.{name}", values, "a list of 6 values")
-            for i, value in enumerate(values):
-                require(
-                    math.isfinite(value) and abs(value) <= limit,
-                    f"{prefix}.{name}[{i}]",
-                    value,
-                    f"[-{limit:g}, {limit:g}]{unit}",
-                )
+            require_vector(getattr(self, name), f"{prefix}.{name}", legs, limit, unit)
 
     def lengths(self, readings, reference_length: float) -> np.ndarray:
         """The lengths that ``readings`` (..., 6) stand for (m)."""

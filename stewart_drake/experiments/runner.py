@@ -74,8 +74,9 @@ class RunResult:
 
 
 def _divergence_monitor(loop: ClosedLoop, tripped: list):
-    """A monitor that stops the run on a NaN state or a tracking error past
-    DIVERGENCE_LIMITS; it appends its reason to ``tripped`` so the run is marked diverged.
+    """A monitor that stops the run on a tracking error past DIVERGENCE_LIMITS; it appends
+    its reason to ``tripped`` so the run is marked diverged. (A state that stops being
+    finite is caught at its integrator step by :class:`.numerics.NonFiniteMonitor`.)
 
     :func:`advance_monitored` calls it every ``MONITOR_PERIOD`` (30 ms: a diverging 3 ms
     loop grows far slower than that), soon enough and off the integrator's hot path.
@@ -94,8 +95,6 @@ def _divergence_monitor(loop: ClosedLoop, tripped: list):
             return EventStatus.DidNothing()
         next_check[0] = t + period
         x = plant.GetOutputPort("state").Eval(plant.GetMyContextFromRoot(root_context))
-        if not math.isfinite(float(np.sum(x))):
-            return fail("the plant state became NaN")
         if supervisor is not None and supervisor_tripped(
             supervisor.get_state(supervisor.GetMyContextFromRoot(root_context))
         ):
