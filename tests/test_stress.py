@@ -57,11 +57,14 @@ def test_forces_off_ends_at_rest_with_a_true_status(friction, controller):
     assert START < first[3] <= START + 3 * 3e-3 + 1e-9  # within three samples
     assert np.all(status[tripped[0] :, 0] == 5)  # off from then on
     assert np.all(logs["applied_force"][tripped[0] + 1 :] == 0.0)
-    final = summary["final"]
-    assert final["finite"] and final["at_rest"], final
-    assert final["speed_mm_s"] < 2.0 and final["rate_deg_s"] < 0.2
+    # at rest, from the logged truth: the pose moves less than 2 mm/s and 0.2 deg/s would
+    # over the last 0.1 s; and the summary's final state says so
+    last = logs["pose"][logs["time"] >= logs["time"][-1] - 0.1]
+    drift = np.abs(last[-1] - last[0])
+    assert np.all(drift[:3] < 2e-3 * 0.1) and np.all(np.degrees(drift[3:]) < 0.2 * 0.1), drift
+    assert summary["final"]["finite"] and summary["final"]["at_rest"], summary["final"]
     g = result.scenario.geometry
-    lengths = np.array(final["leg_lengths_mm"]) * 1e-3
+    lengths = logs["leg_lengths"][-1]
     assert np.all(lengths >= g.stroke_min - 1e-3) and np.all(lengths <= g.stroke_max + 1e-3)
     # held or fallen, never risen: it ends no higher than where the forces went off
     assert logs["pose"][-1, 2] <= logs["pose"][tripped[0], 2] + 1e-3
