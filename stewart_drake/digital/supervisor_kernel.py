@@ -261,9 +261,10 @@ def supervisor_residual_band(speeds, p, shift, band):
     centre, half, high = p[_P.friction_centre], p[_P.friction_half_width], p[_P.friction_high]
     for i in range(6):
         v = speeds[i]
-        t = abs(math.tanh(v * inv_v))
+        sign = math.tanh(v * inv_v)
+        t = abs(sign)
         nominal = p[_P.coulomb + i] * t + p[_P.viscous + i] * abs(v)
-        friction = -(p[_P.coulomb + i] * math.tanh(v * inv_v) + p[_P.viscous + i] * v)
+        friction = -(p[_P.coulomb + i] * sign + p[_P.viscous + i] * v)
         shift[i] = (centre - 1.0) * friction - p[_P.payload_centre + i]
         band[i] = high * p[_P.breakaway + i] * (1.0 - t) + half * nominal
 
